@@ -40,4 +40,5 @@
 //! | [`cli`] | — | the `polyfeat` command line |
 
 pub mod geometry;
+pub mod filter;
 pub mod model;
