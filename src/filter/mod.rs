@@ -20,3 +20,118 @@ pub trait Constraints: Send + Sync {
     /// (row-major, `len × x.len()`).
     fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]);
 }
+
+pub mod consistency;
+pub mod cubature;
+pub mod iekf;
+pub mod kalman;
+pub mod nmskf;
+pub mod plain;
+
+use nalgebra::Matrix6;
+
+/// Errors of the filter layer. Numerical failure is reported, never a panic or NaN.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum FilterError {
+    /// A matrix that must be symmetric positive definite is not.
+    #[error("{what} ({dim}×{dim}) is not positive definite; check the measurement noise and the prior covariances")]
+    NotPositiveDefinite {
+        /// Which matrix.
+        what: &'static str,
+        /// Its dimension.
+        dim: usize,
+    },
+    /// A non-finite number appeared.
+    #[error("non-finite value in {what}; the input sample or the noise model is invalid")]
+    NonFinite {
+        /// Where.
+        what: &'static str,
+    },
+    /// Sizes do not agree.
+    #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
+    Dimension {
+        /// Where.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Found length.
+        found: usize,
+    },
+}
+
+/// Measurement noise model: covariance of the pose perturbation `[δt; δθ]` and of the
+/// wrench `[f; m]` (crate noise convention).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseModel {
+    /// Covariance of `[δt; δθ]` (m², rad²).
+    pub pose: Matrix6<f64>,
+    /// Covariance of the wrench (N², N²m²).
+    pub wrench: Matrix6<f64>,
+}
+
+impl NoiseModel {
+    /// Diagonal model from standard deviations: position (m), orientation (rad),
+    /// force (N), torque (N·m).
+    pub fn from_std(position: f64, orientation: f64, force: f64, torque: f64) -> Self {
+        let p = Matrix6::from_diagonal(&nalgebra::Vector6::new(
+            position * position,
+            position * position,
+            position * position,
+            orientation * orientation,
+            orientation * orientation,
+            orientation * orientation,
+        ));
+        let w = Matrix6::from_diagonal(&nalgebra::Vector6::new(
+            force * force,
+            force * force,
+            force * force,
+            torque * torque,
+            torque * torque,
+            torque * torque,
+        ));
+        NoiseModel { pose: p, wrench: w }
+    }
+
+    /// The paper's sensor noise (V-A): 0.1 mm, 0.5 mrad, 0.1 N, 0.01 N·m.
+    pub fn paper_sensor() -> Self {
+        Self::from_std(1e-4, 5e-4, 0.1, 0.01)
+    }
+
+    /// Scale the standard deviations: pose by `pose_factor`, wrench by `wrench_factor`
+    /// (V-A uses 5 and 50 to absorb linearisation errors and friction).
+    pub fn inflated(&self, pose_factor: f64, wrench_factor: f64) -> Self {
+        NoiseModel {
+            pose: self.pose * (pose_factor * pose_factor),
+            wrench: self.wrench * (wrench_factor * wrench_factor),
+        }
+    }
+}
+
+/// Prior of a new elementary contact's primitive parameters (V-A).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PriorConfig {
+    /// Length scale `l` of the object (m); `σ_p = l`, `σ_d² = 5 l²`.
+    pub length_scale: f64,
+    /// Standard deviation of each of `a, b, c` (paper: 2).
+    pub sigma_abc: f64,
+}
+
+impl Default for PriorConfig {
+    fn default() -> Self {
+        PriorConfig {
+            length_scale: 0.25,
+            sigma_abc: 2.0,
+        }
+    }
+}
+
+impl PriorConfig {
+    /// Standard deviation of a vertex coordinate.
+    pub fn sigma_p(&self) -> f64 {
+        self.length_scale
+    }
+    /// Standard deviation of a face offset `d`.
+    pub fn sigma_d(&self) -> f64 {
+        (5.0f64).sqrt() * self.length_scale
+    }
+}

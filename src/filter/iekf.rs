@@ -1,0 +1,559 @@
+//! IEKF projection of the NMSKF posterior onto a minimal, possibly reduced, model
+//! (III-B.2, eqs. 19–22) and its Laplace evidence (IV-A, eqs. 25–29).
+//!
+//! **Measurement.** The NMSKF is linear-Gaussian in the lifted state, so the data enter
+//! the minimal model exactly through the likelihood
+//! `L(x′) = p_NMSKF(z) · N(x′; µ′, P′) / N(x′; µ′₀, P′₀)`, a Gaussian form with
+//! information `Λ = P′⁻¹ − P′₀⁻¹` and `η = P′⁻¹ µ′ − P′₀⁻¹ µ′₀`. The measurement
+//! equation is `h(x) = g(x) − µ′` (eq. 21) weighted by the data information alone, so
+//! the NMSKF's broad lifted prior is not counted a second time; the IEKF prior is the
+//! primitive prior of V-A from which the lifted prior was moment-matched.
+//!
+//! **Constraints.** Each face carries `1 − (a² + b² + c²) = 0` (eq. 22) and a reduced
+//! model adds its constraint set `c(x) = 0` (II-F). The iteration is Gauss–Newton on the
+//! negative log posterior restricted to the constraint manifold (null-space steps), which
+//! is the IEKF with perfect constraint measurements; the iteration count is reported.
+//!
+//! **Evidence.** With the conditional prior on the manifold and the Laplace formula
+//! (eq. 29) for both the posterior mass and the prior normaliser:
+//! `log p(z|M) = log p_NMSKF + c₀ − F(x̂) − ½ log det(TᵀHT) + F₀(x_m) + ½ log det(T_mᵀP₀⁻¹T_m)`,
+//! exact for a linear-Gaussian model.
+
+use super::nmskf::LiftedPosterior;
+use super::{Constraints, FilterError};
+use crate::model::EcKind;
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+
+/// A lift `x′ = g(x)` with its Jacobian.
+pub trait Lift {
+    /// Dimension of the minimal (primitive) state.
+    fn n_x(&self) -> usize;
+    /// Dimension of the lifted state.
+    fn n_lift(&self) -> usize;
+    /// `g(x)` into `g`, `∂g/∂x` into `jac` (row-major n_lift × n_x).
+    fn eval(&self, x: &[f64], g: &mut [f64], jac: &mut [f64]);
+}
+
+/// The lift of a CF: the EC lifts side by side.
+#[derive(Clone, Debug)]
+pub struct CfLift {
+    kinds: Vec<EcKind>,
+    n_x: usize,
+    n_lift: usize,
+}
+
+impl CfLift {
+    /// The lift of ECs of these kinds, in order.
+    pub fn new(kinds: &[EcKind]) -> Self {
+        CfLift {
+            kinds: kinds.to_vec(),
+            n_x: kinds.iter().map(|k| k.model().n_params()).sum(),
+            n_lift: kinds.iter().map(|k| k.model().n_lift()).sum(),
+        }
+    }
+}
+
+impl Lift for CfLift {
+    fn n_x(&self) -> usize {
+        self.n_x
+    }
+    fn n_lift(&self) -> usize {
+        self.n_lift
+    }
+    fn eval(&self, x: &[f64], g: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let (mut ox, mut ol) = (0, 0);
+        let mut buf = Vec::new();
+        for k in &self.kinds {
+            let m = k.model();
+            let (np, nl) = (m.n_params(), m.n_lift());
+            m.lift(&x[ox..ox + np], &mut g[ol..ol + nl]);
+            buf.resize(nl * np, 0.0);
+            m.lift_jac(&x[ox..ox + np], &mut buf);
+            for r in 0..nl {
+                for c in 0..np {
+                    jac[(ol + r) * self.n_x + ox + c] = buf[r * np + c];
+                }
+            }
+            ox += np;
+            ol += nl;
+        }
+    }
+}
+
+/// The normalisation constraints of a CF's primitive parameters: unit normals (eq. 22)
+/// and, for edge-edge, unit directions and a point gauge (closest point to the origin).
+#[derive(Clone, Debug)]
+pub struct Normalisation {
+    rows: Vec<(usize, NormKind)>,
+    n_x: usize,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum NormKind {
+    /// `|v|² − 1` for the 3-vector at the offset.
+    Unit,
+    /// `p · u` for the point at the offset and the direction at offset + 3.
+    Gauge,
+}
+
+impl Normalisation {
+    /// Normalisation of ECs of these kinds, in order.
+    pub fn new(kinds: &[EcKind]) -> Self {
+        let mut rows = Vec::new();
+        let mut o = 0;
+        for k in kinds {
+            match k {
+                EcKind::VertexFace | EcKind::FaceVertex => rows.push((o + 3, NormKind::Unit)),
+                EcKind::EdgeEdge => {
+                    rows.push((o + 3, NormKind::Unit));
+                    rows.push((o + 9, NormKind::Unit));
+                    rows.push((o, NormKind::Gauge));
+                    rows.push((o + 6, NormKind::Gauge));
+                }
+            }
+            o += k.model().n_params();
+        }
+        Normalisation { rows, n_x: o }
+    }
+}
+
+impl Constraints for Normalisation {
+    fn len(&self) -> usize {
+        self.rows.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        for (r, (o, kind)) in self.rows.iter().enumerate() {
+            match kind {
+                NormKind::Unit => {
+                    res[r] = x[*o] * x[*o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2] - 1.0;
+                    for j in 0..3 {
+                        jac[r * self.n_x + o + j] = 2.0 * x[o + j];
+                    }
+                }
+                NormKind::Gauge => {
+                    res[r] = (0..3).map(|j| x[o + j] * x[o + 3 + j]).sum();
+                    for j in 0..3 {
+                        jac[r * self.n_x + o + j] = x[o + 3 + j];
+                        jac[r * self.n_x + o + 3 + j] = x[o + j];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The data information of an NMSKF posterior (see the module docs).
+#[derive(Clone, Debug)]
+pub struct Information {
+    /// `Λ = P′⁻¹ − P′₀⁻¹`, clamped to be positive semi-definite.
+    pub lambda: DMatrix<f64>,
+    /// `η = P′⁻¹ µ′ − P′₀⁻¹ µ′₀`.
+    pub eta: DVector<f64>,
+    /// Constant so that `log L(x′) = log_evidence + c0 − ½ x′ᵀΛx′ + ηᵀx′`.
+    pub c0: f64,
+    /// `log p_NMSKF(z)`.
+    pub log_evidence: f64,
+    /// Primitive prior mean.
+    pub prior_x: DVector<f64>,
+    /// Primitive prior covariance.
+    pub prior_px: DMatrix<f64>,
+    prior_info: DMatrix<f64>,
+}
+
+fn spd_inverse_logdet(
+    m: &DMatrix<f64>,
+    what: &'static str,
+) -> Result<(DMatrix<f64>, f64), FilterError> {
+    let c = m
+        .clone()
+        .cholesky()
+        .ok_or(FilterError::NotPositiveDefinite {
+            what,
+            dim: m.nrows(),
+        })?;
+    let ld = 2.0 * c.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+    Ok((c.inverse(), ld))
+}
+
+impl Information {
+    /// Data information of a lifted posterior.
+    pub fn from_posterior(post: &LiftedPosterior) -> Result<Self, FilterError> {
+        let (pi, ld) = spd_inverse_logdet(&post.p, "NMSKF posterior covariance")?;
+        let (p0i, ld0) = spd_inverse_logdet(&post.prior_p, "NMSKF prior covariance")?;
+        let lam = &pi - &p0i;
+        let lam = (&lam + lam.transpose()) * 0.5;
+        let eig = SymmetricEigen::new(lam);
+        let vals = eig.eigenvalues.map(|v| v.max(0.0));
+        let lambda =
+            &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+        let eta = &pi * &post.mu - &p0i * &post.prior_mu;
+        let c0 = -0.5 * post.mu.dot(&(&pi * &post.mu))
+            + 0.5 * post.prior_mu.dot(&(&p0i * &post.prior_mu))
+            - 0.5 * ld
+            + 0.5 * ld0;
+        let (prior_info, _) = spd_inverse_logdet(&post.prior_px, "IEKF prior covariance")?;
+        Ok(Information {
+            lambda,
+            eta,
+            c0,
+            log_evidence: post.log_evidence,
+            prior_x: post.prior_x.clone(),
+            prior_px: post.prior_px.clone(),
+            prior_info,
+        })
+    }
+}
+
+/// Settings of the projection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectionConfig {
+    /// Maximum Gauss–Newton (IEKF) iterations.
+    pub max_iterations: usize,
+    /// Convergence tolerance on the step (relative to `1 + |x|∞`).
+    pub tolerance: f64,
+    /// Relative singular-value tolerance for constraint ranks.
+    pub rank_tol: f64,
+}
+
+impl Default for ProjectionConfig {
+    fn default() -> Self {
+        ProjectionConfig {
+            max_iterations: 60,
+            tolerance: 1e-11,
+            rank_tol: 1e-8,
+        }
+    }
+}
+
+/// Result of a projection.
+#[derive(Clone, Debug)]
+pub struct Projection {
+    /// Minimal estimate `x̂` (primitive parameter layout).
+    pub x: DVector<f64>,
+    /// Its covariance on the constraint manifold (rank = manifold dimension).
+    pub cov: DMatrix<f64>,
+    /// Laplace log evidence `log p(z | M)` (eq. 29).
+    pub log_evidence: f64,
+    /// IEKF iterations used.
+    pub iterations: usize,
+    /// Whether the iteration met the tolerance.
+    pub converged: bool,
+    /// Parameter count in the paper's convention: primitive parameters minus the rank
+    /// of the reduction constraints (face normalisation not subtracted).
+    pub n_params: usize,
+    /// Dimension of the constraint manifold (all constraints).
+    pub dof: usize,
+}
+
+struct Stacked<'a> {
+    sets: Vec<&'a dyn Constraints>,
+    n_x: usize,
+    m: usize,
+    res: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+impl<'a> Stacked<'a> {
+    fn new(sets: Vec<&'a dyn Constraints>, n_x: usize) -> Self {
+        let m = sets.iter().map(|s| s.len()).sum();
+        Stacked {
+            sets,
+            n_x,
+            m,
+            res: vec![0.0; m],
+            jac: vec![0.0; m * n_x],
+        }
+    }
+    fn eval(&mut self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        let mut o = 0;
+        for s in &self.sets {
+            let l = s.len();
+            s.eval(
+                x,
+                &mut self.res[o..o + l],
+                &mut self.jac[o * self.n_x..(o + l) * self.n_x],
+            );
+            o += l;
+        }
+        (
+            DVector::from_column_slice(&self.res),
+            DMatrix::from_row_slice(self.m, self.n_x, &self.jac),
+        )
+    }
+}
+
+/// Null-space basis `T` of `C`, the minimum-norm step `δp` with `C δp = −c`, and the
+/// rank of `C`.
+fn null_space(
+    c: &DMatrix<f64>,
+    cval: &DVector<f64>,
+    tol: f64,
+) -> (DMatrix<f64>, DVector<f64>, usize) {
+    let n = c.ncols();
+    if c.nrows() == 0 {
+        return (DMatrix::identity(n, n), DVector::zeros(n), 0);
+    }
+    // SVD of C padded with zero rows to at least n rows, so that Vᵀ is complete.
+    let rows = c.nrows().max(n);
+    let mut cp = DMatrix::zeros(rows, n);
+    cp.view_mut((0, 0), (c.nrows(), n)).copy_from(c);
+    let mut cv = DVector::zeros(rows);
+    cv.rows_mut(0, c.nrows()).copy_from(cval);
+    let svd = cp.svd(true, true);
+    let (u, vt) = match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => (u, vt),
+        _ => return (DMatrix::identity(n, n), DVector::zeros(n), 0),
+    };
+    let smax = svd.singular_values.max();
+    let thr = (smax * tol).max(1e-300);
+    let mut free = Vec::new();
+    let mut dp = DVector::zeros(n);
+    for i in 0..vt.nrows() {
+        let s = if i < svd.singular_values.len() {
+            svd.singular_values[i]
+        } else {
+            0.0
+        };
+        let v = vt.row(i).transpose();
+        if s > thr {
+            dp -= v * (u.column(i).dot(&cv) / s);
+        } else {
+            free.push(i);
+        }
+    }
+    let mut t = DMatrix::zeros(n, free.len());
+    for (k, &i) in free.iter().enumerate() {
+        t.column_mut(k).copy_from(&vt.row(i).transpose());
+    }
+    let rank = n - free.len();
+    (t, dp, rank)
+}
+
+/// Rank of the Jacobian of a constraint set at `x`.
+pub fn constraint_rank(sets: &[&dyn Constraints], x: &DVector<f64>, tol: f64) -> usize {
+    let mut st = Stacked::new(sets.to_vec(), x.len());
+    let (cv, c) = st.eval(x.as_slice());
+    null_space(&c, &cv, tol).2
+}
+
+/// A constrained minimum: point, tangent basis, Gauss–Newton Hessian, objective,
+/// iterations, convergence.
+struct Minimum {
+    x: DVector<f64>,
+    t: DMatrix<f64>,
+    hess: DMatrix<f64>,
+    f: f64,
+    iterations: usize,
+    converged: bool,
+}
+
+/// Minimise `F(x) = ½ gᵀΛg − ηᵀg + ½ (x − x₀)ᵀ P₀⁻¹ (x − x₀)` on `c(x) = 0` by
+/// constrained Gauss–Newton. With `lambda = None` only the prior term is used.
+fn minimise(
+    info: &Information,
+    lift: &dyn Lift,
+    data: bool,
+    st: &mut Stacked,
+    x_init: &DVector<f64>,
+    cfg: &ProjectionConfig,
+) -> Result<Minimum, FilterError> {
+    let nx = lift.n_x();
+    let nl = lift.n_lift();
+    let mut g = vec![0.0; nl];
+    let mut jg = vec![0.0; nl * nx];
+    let objective =
+        |x: &DVector<f64>, g: &mut [f64], jg: &mut [f64]| -> (f64, DVector<f64>, DMatrix<f64>) {
+            let dx = x - &info.prior_x;
+            let mut f = 0.5 * dx.dot(&(&info.prior_info * &dx));
+            let mut grad = &info.prior_info * &dx;
+            let mut hess = info.prior_info.clone();
+            if data {
+                lift.eval(x.as_slice(), g, jg);
+                let gv = DVector::from_column_slice(g);
+                let jm = DMatrix::from_row_slice(nl, nx, jg);
+                let lg = &info.lambda * &gv;
+                f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
+                grad += jm.transpose() * (lg - &info.eta);
+                hess += jm.transpose() * &info.lambda * &jm;
+            }
+            (f, grad, hess)
+        };
+    let mut x = x_init.clone();
+    let mut converged = false;
+    let mut iterations = 0;
+    for it in 0..cfg.max_iterations {
+        iterations = it + 1;
+        let (f, grad, hess) = objective(&x, &mut g, &mut jg);
+        let (cv, cm) = st.eval(x.as_slice());
+        let (t, dp, _) = null_space(&cm, &cv, cfg.rank_tol);
+        let a = t.transpose() * &hess * &t;
+        let b = t.transpose() * (&grad + &hess * &dp);
+        let u = if t.ncols() > 0 {
+            let ch = a.cholesky().ok_or(FilterError::NotPositiveDefinite {
+                what: "IEKF information on the constraint manifold",
+                dim: t.ncols(),
+            })?;
+            -ch.solve(&b)
+        } else {
+            DVector::zeros(0)
+        };
+        let delta = &dp + &t * u;
+        // Backtracking on a merit function (objective + constraint violation).
+        let merit0 = f + 1e6 * cv.norm();
+        let mut step = 1.0;
+        let mut x_new = &x + &delta * step;
+        for _ in 0..12 {
+            let (fn_, _, _) = objective(&x_new, &mut g, &mut jg);
+            let (cvn, _) = st.eval(x_new.as_slice());
+            if fn_ + 1e6 * cvn.norm() <= merit0 + 1e-12 * merit0.abs()
+                || !fn_.is_finite() && step < 1e-3
+            {
+                break;
+            }
+            step *= 0.5;
+            x_new = &x + &delta * step;
+        }
+        let size = (&x_new - &x).amax();
+        x = x_new;
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(FilterError::NonFinite {
+                what: "IEKF iterate",
+            });
+        }
+        if size <= cfg.tolerance * (1.0 + x.amax()) {
+            converged = true;
+            break;
+        }
+    }
+    let (f, _, hess) = objective(&x, &mut g, &mut jg);
+    let (cv, cm) = st.eval(x.as_slice());
+    let (t, _, _) = null_space(&cm, &cv, cfg.rank_tol);
+    Ok(Minimum {
+        x,
+        t,
+        hess,
+        f,
+        iterations,
+        converged,
+    })
+}
+
+fn log_det_spd(a: &DMatrix<f64>, what: &'static str) -> Result<f64, FilterError> {
+    if a.nrows() == 0 {
+        return Ok(0.0);
+    }
+    let c = a
+        .clone()
+        .cholesky()
+        .ok_or(FilterError::NotPositiveDefinite {
+            what,
+            dim: a.nrows(),
+        })?;
+    Ok(2.0 * c.l().diagonal().iter().map(|v| v.ln()).sum::<f64>())
+}
+
+/// Project the NMSKF posterior onto a model (eqs. 19–22) and compute its Laplace
+/// evidence (eq. 29).
+///
+/// `normalisation` holds the model-independent constraints (unit normals, eq. 22);
+/// `reduction` the hypothesis' constraint sets (II-F). `x_init` is the starting
+/// point (e.g. the unlifted NMSKF mean, or the previous estimate).
+pub fn project(
+    info: &Information,
+    lift: &dyn Lift,
+    normalisation: &dyn Constraints,
+    reduction: &[&dyn Constraints],
+    x_init: &DVector<f64>,
+    cfg: &ProjectionConfig,
+) -> Result<Projection, FilterError> {
+    let nx = lift.n_x();
+    if x_init.len() != nx || info.prior_x.len() != nx {
+        return Err(FilterError::Dimension {
+            what: "IEKF state",
+            expected: nx,
+            found: x_init.len(),
+        });
+    }
+    let mut sets: Vec<&dyn Constraints> = vec![normalisation];
+    sets.extend_from_slice(reduction);
+    let mut st = Stacked::new(sets, nx);
+    let Minimum {
+        x,
+        t,
+        hess,
+        f,
+        iterations,
+        converged,
+    } = minimise(info, lift, true, &mut st, x_init, cfg)?;
+    let a = t.transpose() * &hess * &t;
+    let ld_a = log_det_spd(&a, "IEKF information on the constraint manifold")?;
+    let cov =
+        if t.ncols() > 0 {
+            let ai = a.clone().cholesky().map(|c| c.inverse()).ok_or(
+                FilterError::NotPositiveDefinite {
+                    what: "IEKF information on the constraint manifold",
+                    dim: t.ncols(),
+                },
+            )?;
+            &t * ai * t.transpose()
+        } else {
+            DMatrix::zeros(nx, nx)
+        };
+    let cov = (&cov + cov.transpose()) * 0.5;
+    // Prior normaliser on the manifold.
+    let prior_min = minimise(info, lift, false, &mut st, &info.prior_x, cfg)?;
+    let a0 = prior_min.t.transpose() * &prior_min.hess * &prior_min.t;
+    let f0 = prior_min.f;
+    let ld_a0 = log_det_spd(&a0, "prior information on the constraint manifold")?;
+    let log_evidence = info.log_evidence + info.c0 - f - 0.5 * ld_a + f0 + 0.5 * ld_a0;
+    let n_params = nx - constraint_rank(reduction, &x, cfg.rank_tol);
+    if !log_evidence.is_finite() {
+        return Err(FilterError::NonFinite {
+            what: "log evidence",
+        });
+    }
+    Ok(Projection {
+        x,
+        cov,
+        log_evidence,
+        iterations,
+        converged,
+        n_params,
+        dof: t.ncols(),
+    })
+}
+
+/// A starting point for the projection from a lifted mean (the paper: "setting the
+/// minimal state equal to the current estimate of the non-minimal filter").
+///
+/// For v-f blocks the normal and offset are read off the lift and the point is
+/// the least-squares solution of `N = n pᵀ`, then the face is scaled to a unit normal;
+/// other kinds fall back to `fallback` (e.g. the linearisation point).
+pub fn unlift(kinds: &[EcKind], mu: &DVector<f64>, fallback: &DVector<f64>) -> DVector<f64> {
+    let mut x = fallback.clone();
+    let (mut ox, mut ol) = (0, 0);
+    for k in kinds {
+        let m = k.model();
+        if *k == EcKind::VertexFace {
+            let n = nalgebra::Vector3::new(mu[ol + 9], mu[ol + 10], mu[ol + 11]);
+            let nn = n.norm_squared();
+            if nn > 1e-12 {
+                let mut p = nalgebra::Vector3::zeros();
+                for j in 0..3 {
+                    p[j] = (0..3).map(|i| mu[ol + 3 * i + j] * n[i]).sum::<f64>() / nn;
+                }
+                let s = nn.sqrt();
+                for j in 0..3 {
+                    x[ox + j] = p[j];
+                    x[ox + 3 + j] = n[j] / s;
+                }
+                x[ox + 6] = mu[ol + 12] / s;
+            }
+        }
+        ox += m.n_params();
+        ol += m.n_lift();
+    }
+    x
+}
