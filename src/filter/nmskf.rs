@@ -136,6 +136,26 @@ pub fn default_prior_cov(kind: EcKind, prior: &PriorConfig) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_vec(diag))
 }
 
+/// Linear gauge equations `aᵀ x′ = 1` (with a loose tolerance σ) fixing the scale of
+/// a block's lift at its prior mean.
+fn gauge_rows(kind: EcKind, x: &[f64], nl: usize) -> Vec<(DVector<f64>, f64)> {
+    match kind {
+        EcKind::VertexFace => {
+            let n = nalgebra::Vector3::new(x[3], x[4], x[5]);
+            let s = n.norm();
+            if s < 1e-12 {
+                return vec![];
+            }
+            let mut a = DVector::zeros(nl);
+            for i in 0..3 {
+                a[9 + i] = n[i] / s / s;
+            }
+            vec![(a, 1e-2)]
+        }
+        _ => vec![],
+    }
+}
+
 impl Nmskf {
     /// An NMSKF with no contact (free space).
     pub fn new(cfg: NmskfConfig) -> Result<Self, FilterError> {
@@ -214,7 +234,21 @@ impl Nmskf {
                 found: prior_x.len(),
             });
         }
-        let (mu_b, p_b) = cubature::propagate(prior_x, prior_px, nl, |x, out| model.lift(x, out))?;
+        let (mut mu_b, mut p_b) =
+            cubature::propagate(prior_x, prior_px, nl, |x, out| model.lift(x, out))?;
+        // Gauge: the pose and (φ-free) wrench equations are homogeneous in the scale of
+        // the lift, so the scale is a pure gauge freedom that only the weak prior would
+        // fix (σ_abc = 2 on a unit normal). Left free, the estimate can drift through
+        // zero and flip. Pin it with the linear equation `n_lin · n = 1` folded into the
+        // lifted prior (so the IEKF's data information, P′⁻¹ − P′₀⁻¹, excludes it).
+        for (a, sigma) in gauge_rows(kind, prior_x.as_slice(), nl) {
+            let pa = &p_b * &a;
+            let s = a.dot(&pa) + sigma * sigma;
+            let innov = 1.0 - a.dot(&mu_b);
+            mu_b += &pa * (innov / s);
+            p_b -= &pa * pa.transpose() / s;
+            p_b = (&p_b + p_b.transpose()) * 0.5;
+        }
         let off = self.mu.len();
         let n = off + nl;
         let mut mu = DVector::zeros(n);

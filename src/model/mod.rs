@@ -18,6 +18,7 @@ use nalgebra::{DMatrix, Matrix6, Vector6};
 
 pub mod ee;
 pub mod fv;
+pub mod init;
 pub mod vf;
 
 /// The three elementary contact kinds of the paper (Fig. 2).
