@@ -39,14 +39,16 @@ fn generate(seed: u64, samples: usize, noise: &NoiseModel, amp_deg: f64) -> (Tru
         rng.random_range(0.2..0.4),
     );
     let r0 = exp_so3(&(unit(&mut rng) * rng.random_range(0.0..3.0)));
-    let ph: Vec<f64> = (0..9).map(|_| rng.random_range(0.0..6.28)).collect();
+    let ph: Vec<f64> = (0..9)
+        .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+        .collect();
     let amp = amp_deg.to_radians();
     let sd: Vec<f64> = (0..12).map(|i| noise.pose[(i % 6, i % 6)].sqrt()).collect();
     let sw: Vec<f64> = (0..6).map(|i| noise.wrench[(i, i)].sqrt()).collect();
     let nd = Normal::new(0.0, 1.0).unwrap();
     let mut out = Vec::with_capacity(samples);
     for k in 0..samples {
-        let s = k as f64 / samples as f64 * 6.28;
+        let s = k as f64 / samples as f64 * std::f64::consts::TAU;
         let th = Vector3::new(
             amp * (3.0 * s + ph[0]).sin(),
             amp * (5.0 * s + ph[1]).sin(),
