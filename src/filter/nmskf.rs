@@ -440,7 +440,13 @@ impl Nmskf {
                 self.cfg.noise.wrench.as_slice(),
             ));
         let r_eff = &d * sz * d.transpose();
-        let r_eff = (&r_eff + r_eff.transpose()) * 0.5;
+        let mut r_eff = (&r_eff + r_eff.transpose()) * 0.5;
+        // With more pose equations than the 6 pose-noise dimensions (s > 6 ECs) some
+        // combinations are noise-free; a relative loading of 1e-4 on the variances
+        // (1 % of each standard deviation) keeps D R Dᵀ invertible.
+        for i in 0..m {
+            r_eff[(i, i)] *= 1.0 + 1e-4;
+        }
         let chol = r_eff.cholesky().ok_or(FilterError::NotPositiveDefinite {
             what: "equation noise D R Dᵀ",
             dim: m,

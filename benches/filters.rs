@@ -1,0 +1,98 @@
+//! Per-sample NMSKF update and IEKF projection cost for 1, 2, 4 and 8 v-f ECs.
+//! Target (issue 2): ≤ 5 µs per EC per sample for the NMSKF update.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{DVector, Vector3, Vector6};
+use polyfeat::filter::iekf::{
+    project, unlift, CfLift, Information, Normalisation, ProjectionConfig,
+};
+use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::{NoiseModel, PriorConfig};
+use polyfeat::geometry::{exp_so3, Pose, Sample};
+use polyfeat::model::EcKind;
+use std::hint::black_box;
+
+fn sample(k: usize, i: usize) -> Sample {
+    let s = i as f64 * 0.01;
+    let r = exp_so3(&Vector3::new(
+        0.2 * s.sin(),
+        0.1 * (2.0 * s).cos(),
+        0.3 * (3.0 * s).sin(),
+    ));
+    let pose = Pose {
+        r,
+        t: Vector3::new(0.1 * s.cos(), 0.05 * s.sin(), 0.9),
+    };
+    let mut w = Vector6::zeros();
+    for j in 0..k {
+        let n = Vector3::new((j as f64).sin() * 0.3, (j as f64).cos() * 0.3, 1.0).normalize();
+        let p = Vector3::new(0.1 * j as f64 - 0.2, 0.05 * (j as f64).cos(), 0.3);
+        let u = r.transpose() * n;
+        let m = p.cross(&u);
+        w += Vector6::new(u[0], u[1], u[2], m[0], m[1], m[2]) * (20.0 + j as f64);
+    }
+    Sample {
+        t: s,
+        pose,
+        wrench: w,
+    }
+}
+
+fn filter(k: usize) -> Nmskf {
+    let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
+    let mut f = Nmskf::new(NmskfConfig::new(noise)).unwrap();
+    let prior = PriorConfig::default();
+    for j in 0..k {
+        let n = Vector3::new((j as f64).sin() * 0.3, (j as f64).cos() * 0.3, 1.0).normalize();
+        let x0 = DVector::from_vec(vec![0.1 * j as f64 - 0.2, 0.0, 0.3, n[0], n[1], n[2], 0.68]);
+        f.add_contact(
+            EcKind::VertexFace,
+            &x0,
+            &default_prior_cov(EcKind::VertexFace, &prior),
+        )
+        .unwrap();
+    }
+    for i in 0..200 {
+        f.update(&sample(k, i)).unwrap();
+    }
+    f
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("nmskf_update");
+    for k in [1usize, 2, 4, 8] {
+        let f0 = filter(k);
+        let samples: Vec<Sample> = (200..1200).map(|i| sample(k, i)).collect();
+        g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
+            let mut f = f0.clone();
+            let mut i = 0;
+            b.iter(|| {
+                let s = &samples[i % samples.len()];
+                i += 1;
+                black_box(f.update(black_box(s)).unwrap());
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("iekf_projection");
+    for k in [1usize, 2, 4, 8] {
+        let f = filter(k);
+        let kinds = vec![EcKind::VertexFace; k];
+        let post = f.posterior();
+        let lift = CfLift::new(&kinds);
+        let norm = Normalisation::new(&kinds);
+        let xi = unlift(&kinds, &post.mu, &post.lin);
+        g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
+            b.iter(|| {
+                let info = Information::from_posterior(black_box(&post)).unwrap();
+                black_box(
+                    project(&info, &lift, &norm, &[], &xi, &ProjectionConfig::default()).unwrap(),
+                );
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
