@@ -39,6 +39,6 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
-pub mod geometry;
 pub mod filter;
+pub mod geometry;
 pub mod model;
