@@ -41,4 +41,5 @@
 
 pub mod filter;
 pub mod geometry;
+pub mod io;
 pub mod model;
