@@ -12,24 +12,24 @@ use polyfeat::geometry::{exp_so3, Pose, Sample};
 use polyfeat::model::EcKind;
 use std::hint::black_box;
 
+/// `k` coplanar object vertices kept on one environment face (the floor) while the
+/// object slides and turns on it: a consistent k-EC demonstration.
 fn sample(k: usize, i: usize) -> Sample {
-    let s = i as f64 * 0.01;
-    let r = exp_so3(&Vector3::new(
-        0.2 * s.sin(),
-        0.1 * (2.0 * s).cos(),
-        0.3 * (3.0 * s).sin(),
-    ));
+    let s = i as f64 * 0.05;
+    let n = Vector3::new(0.0, 0.0, 1.0);
+    let r0 = exp_so3(&Vector3::new(std::f64::consts::PI, 0.0, 0.0));
+    let r = exp_so3(&(n * (0.5 * s.sin()))) * r0;
     let pose = Pose {
         r,
-        t: Vector3::new(0.1 * s.cos(), 0.05 * s.sin(), 0.9),
+        t: Vector3::new(0.1 * s.cos(), 0.05 * (1.3 * s).sin(), 0.3),
     };
     let mut w = Vector6::zeros();
     for j in 0..k {
-        let n = Vector3::new((j as f64).sin() * 0.3, (j as f64).cos() * 0.3, 1.0).normalize();
-        let p = Vector3::new(0.1 * j as f64 - 0.2, 0.05 * (j as f64).cos(), 0.3);
+        let a = j as f64 * 2.4;
+        let p = Vector3::new(0.15 * a.cos(), 0.15 * a.sin(), 0.3);
         let u = r.transpose() * n;
         let m = p.cross(&u);
-        w += Vector6::new(u[0], u[1], u[2], m[0], m[1], m[2]) * (20.0 + j as f64);
+        w += Vector6::new(u[0], u[1], u[2], m[0], m[1], m[2]) * (20.0 + 5.0 * (s + a).sin());
     }
     Sample {
         t: s,
@@ -43,8 +43,16 @@ fn filter(k: usize) -> Nmskf {
     let mut f = Nmskf::new(NmskfConfig::new(noise)).unwrap();
     let prior = PriorConfig::default();
     for j in 0..k {
-        let n = Vector3::new((j as f64).sin() * 0.3, (j as f64).cos() * 0.3, 1.0).normalize();
-        let x0 = DVector::from_vec(vec![0.1 * j as f64 - 0.2, 0.0, 0.3, n[0], n[1], n[2], 0.68]);
+        let a = j as f64 * 2.4;
+        let x0 = DVector::from_vec(vec![
+            0.15 * a.cos() + 0.02,
+            0.15 * a.sin() - 0.01,
+            0.25,
+            0.05,
+            -0.03,
+            1.0,
+            0.05,
+        ]);
         f.add_contact(
             EcKind::VertexFace,
             &x0,

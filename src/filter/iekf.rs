@@ -211,7 +211,8 @@ impl Information {
 pub struct ProjectionConfig {
     /// Maximum Gauss–Newton (IEKF) iterations.
     pub max_iterations: usize,
-    /// Convergence tolerance on the step (relative to `1 + |x|∞`).
+    /// Convergence tolerance on the Newton decrement (predicted decrease of the
+    /// negative log posterior, nats).
     pub tolerance: f64,
     /// Relative singular-value tolerance for constraint ranks.
     pub rank_tol: f64,
@@ -221,7 +222,7 @@ impl Default for ProjectionConfig {
     fn default() -> Self {
         ProjectionConfig {
             max_iterations: 60,
-            tolerance: 1e-11,
+            tolerance: 1e-8,
             rank_tol: 1e-8,
         }
     }
@@ -399,30 +400,44 @@ fn minimise(
         } else {
             DVector::zeros(0)
         };
+        // Newton decrement: the predicted decrease of F in nats (scale-free).
+        let decrement = if u.is_empty() { 0.0 } else { -b.dot(&u) };
         let delta = &dp + &t * u;
-        // Backtracking on a merit function (objective + constraint violation).
-        let merit0 = f + 1e6 * cv.norm();
+        // Step, then restore feasibility with minimum-norm corrections (second-order
+        // correction), and backtrack only if the objective got worse on the manifold.
+        let violation = cv.amax();
+        let restore = |mut y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
+            for _ in 0..3 {
+                let (cvy, cmy) = st.eval(y.as_slice());
+                if cvy.amax() < 1e-13 {
+                    break;
+                }
+                let (_, dpy, _) = null_space(&cmy, &cvy, cfg.rank_tol);
+                y += dpy;
+            }
+            y
+        };
+        let f_ref = if violation < 1e-9 { f } else { f64::INFINITY };
         let mut step = 1.0;
-        let mut x_new = &x + &delta * step;
+        let mut x_new = restore(&x + &delta, st);
         for _ in 0..12 {
             let (fn_, _, _) = objective(&x_new, &mut g, &mut jg);
-            let (cvn, _) = st.eval(x_new.as_slice());
-            if fn_ + 1e6 * cvn.norm() <= merit0 + 1e-12 * merit0.abs()
-                || !fn_.is_finite() && step < 1e-3
-            {
+            if fn_.is_finite() && fn_ <= f_ref + 1e-9 * (1.0 + f_ref.abs()) {
+                break;
+            }
+            if !f_ref.is_finite() && fn_.is_finite() {
                 break;
             }
             step *= 0.5;
-            x_new = &x + &delta * step;
+            x_new = restore(&x + &delta * step, st);
         }
-        let size = (&x_new - &x).amax();
         x = x_new;
         if !x.iter().all(|v| v.is_finite()) {
             return Err(FilterError::NonFinite {
                 what: "IEKF iterate",
             });
         }
-        if size <= cfg.tolerance * (1.0 + x.amax()) {
+        if decrement.abs() < cfg.tolerance * (1.0 + f.abs()) && violation < 1e-10 {
             converged = true;
             break;
         }
@@ -528,7 +543,7 @@ pub fn project(
 /// A starting point for the projection from a lifted mean (the paper: "setting the
 /// minimal state equal to the current estimate of the non-minimal filter").
 ///
-/// For v-f blocks the normal and offset are read off the lift and the point is
+/// For v-f and f-v blocks (lift `[n ⊗ point; n; d]`) the normal and offset are read off the lift and the point is
 /// the least-squares solution of `N = n pᵀ`, then the face is scaled to a unit normal;
 /// other kinds fall back to `fallback` (e.g. the linearisation point).
 pub fn unlift(kinds: &[EcKind], mu: &DVector<f64>, fallback: &DVector<f64>) -> DVector<f64> {
@@ -536,7 +551,7 @@ pub fn unlift(kinds: &[EcKind], mu: &DVector<f64>, fallback: &DVector<f64>) -> D
     let (mut ox, mut ol) = (0, 0);
     for k in kinds {
         let m = k.model();
-        if *k == EcKind::VertexFace {
+        if matches!(k, EcKind::VertexFace | EcKind::FaceVertex) {
             let n = nalgebra::Vector3::new(mu[ol + 9], mu[ol + 10], mu[ol + 11]);
             let nn = n.norm_squared();
             if nn > 1e-12 {

@@ -140,7 +140,8 @@ pub fn default_prior_cov(kind: EcKind, prior: &PriorConfig) -> DMatrix<f64> {
 /// a block's lift at its prior mean.
 fn gauge_rows(kind: EcKind, x: &[f64], nl: usize) -> Vec<(DVector<f64>, f64)> {
     match kind {
-        EcKind::VertexFace => {
+        // Both lifts are [n ⊗ point (9); n (3); d] with n at 9..12.
+        EcKind::VertexFace | EcKind::FaceVertex => {
             let n = nalgebra::Vector3::new(x[3], x[4], x[5]);
             let s = n.norm();
             if s < 1e-12 {
