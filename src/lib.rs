@@ -39,7 +39,9 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
+pub mod diag;
 pub mod expr;
 pub mod filter;
 pub mod geometry;
+pub mod library;
 pub mod model;
