@@ -45,3 +45,4 @@ pub mod filter;
 pub mod geometry;
 pub mod library;
 pub mod model;
+pub mod compile;

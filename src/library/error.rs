@@ -228,20 +228,6 @@ pub enum LibraryError {
         /// The reference closing the cycle.
         span: Loc,
     },
-    /// A given hypothesis that uses a role the current template lacks.
-    #[error(
-        "given hypothesis `{given}` uses role `{role}`, which template `{template}` does not have"
-    )]
-    GivenRole {
-        /// The given hypothesis.
-        given: String,
-        /// The missing role.
-        role: String,
-        /// The template.
-        template: String,
-        /// The `given` reference.
-        span: Loc,
-    },
     /// The free-space template is missing or has contacts.
     #[error("{problem}")]
     FreeTemplate {
@@ -300,7 +286,6 @@ impl LibraryError {
             TransitionMapping { .. } => "E0112",
             TransitionField { .. } => "E0113",
             GivenCycle { .. } => "E0114",
-            GivenRole { .. } => "E0115",
             FreeTemplate { .. } => "E0116",
             BadSetting { .. } => "E0117",
             Limit { .. } => "E0118",
@@ -337,7 +322,6 @@ impl LibraryError {
             | TransitionMapping { span, .. }
             | TransitionField { span, .. }
             | GivenCycle { span, .. }
-            | GivenRole { span, .. }
             | FreeTemplate { span, .. }
             | BadSetting { span, .. }
             | Limit { span, .. } => span.clone(),
@@ -413,11 +397,6 @@ impl LibraryError {
             }
             TransitionField { .. } => d = d.with_label("not used by this kind"),
             GivenCycle { .. } => d = d.with_label("closes the cycle"),
-            GivenRole { .. } => {
-                d = d
-                    .with_label("role missing here")
-                    .with_help("give hypotheses of templates whose roles this template shares")
-            }
             FreeTemplate { .. } => {
                 d = d.with_help("declare a template with `contacts: []` named by `free` (default \"free\")")
             }
