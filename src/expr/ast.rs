@@ -262,7 +262,7 @@ impl fmt::Display for Expr {
             ExprKind::Num(v) => write!(f, "{}", fmt_num(*v)),
             ExprKind::Ident(n) => write!(f, "{n}"),
             ExprKind::Member { base, name, .. } => {
-                if base.prec() < 6 {
+                if base.prec() < 6 || matches!(base.kind, ExprKind::Num(_)) {
                     write!(f, "({base}).{name}")
                 } else {
                     write!(f, "{base}.{name}")

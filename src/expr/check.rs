@@ -160,12 +160,7 @@ struct Ctx<'a> {
     expanding: Vec<(String, String)>,
 }
 
-fn article(kind: &str) -> &'static str {
-    match kind.chars().next() {
-        Some('a' | 'e' | 'i' | 'o' | 'u') => "an",
-        _ => "a",
-    }
-}
+use super::error::article;
 
 impl<'a> Ctx<'a> {
     fn new(scope: &'a dyn Scope) -> Ctx<'a> {
@@ -189,7 +184,7 @@ impl<'a> Ctx<'a> {
             Val::Vec3(_, Frame::Free) => "a frame-free vec3".into(),
             Val::Vec3(_, f) => format!("a vec3 in {f}"),
             Val::Feature { fb, name } => {
-                format!("`{name}`, {} {}", article(&fb.kind), fb.kind)
+                format!("the {} `{name}`", fb.kind)
             }
             Val::Constraint(_) => "a constraint".into(),
             Val::Poison => "an invalid value".into(),
@@ -452,6 +447,14 @@ impl<'a> Ctx<'a> {
         let Some(kind) = self.kind_of(&fb, &fname, base_span) else {
             return Val::Poison;
         };
+        if let Some(problem) = binding_problem(&fb, kind) {
+            return self.err(ExprError::BadBinding {
+                span: base_span,
+                name: fname,
+                kind: kind.name.clone(),
+                problem,
+            });
+        }
         if let Some(m) = kind.member(member) {
             let path = format!("{fname}.{member}");
             return match &m.def {
@@ -586,9 +589,9 @@ impl<'a> Ctx<'a> {
             context: context.into(),
             left: a.label().into(),
             right: b.label().into(),
-            hint: "object features are expressed in {g} and environment features in {w}; \
-                   they are related only through the time-varying gripper pose, so relate \
-                   them through a contact (e.g. a face equality) or use axes of the same frame"
+            hint: "{g} (object) and {w} (environment) are related only through the \
+                   time-varying gripper pose; relate them through a contact, e.g. a face \
+                   equality, or use axes of the same frame"
                 .into(),
         })
     }
@@ -1107,6 +1110,31 @@ impl<'a> Ctx<'a> {
             Val::Poison => None,
         }
     }
+}
+
+/// What is structurally wrong with a feature binding for its kind, if anything.
+fn binding_problem(fb: &FeatureBinding, kind: &KindDef) -> Option<String> {
+    if !kind.params.is_empty() && fb.slot.is_none() {
+        return Some("the kind has parameters but the feature has no slot".into());
+    }
+    if fb.parts.len() != kind.parts.len() {
+        return Some(format!(
+            "the kind has {} parts but the feature is bound with {}",
+            kind.parts.len(),
+            fb.parts.len()
+        ));
+    }
+    for ((pname, pkind), p) in kind.parts.iter().zip(&fb.parts) {
+        if &p.kind != pkind {
+            return Some(format!(
+                "part `{pname}` must be {} {pkind} but is bound to {} {}",
+                article(pkind),
+                article(&p.kind),
+                p.kind
+            ));
+        }
+    }
+    None
 }
 
 /// Type-check any expression (constraint or value) against a scope and return its

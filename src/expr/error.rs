@@ -13,6 +13,23 @@ fn did_you_mean(s: &Option<String>) -> String {
     }
 }
 
+/// `a`, `a or b`, `a, b or c`.
+fn one_of(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [a] => a.clone(),
+        [init @ .., last] => format!("{} or {last}", init.join(", ")),
+    }
+}
+
+/// `a` or `an` before a kind name.
+pub(crate) fn article(kind: &str) -> &'static str {
+    match kind.chars().next() {
+        Some('a' | 'e' | 'i' | 'o' | 'u') => "an",
+        _ => "a",
+    }
+}
+
 fn opt_hint(h: &Option<String>) -> String {
     match h {
         Some(h) => format!(" ({h})"),
@@ -24,7 +41,7 @@ fn opt_hint(h: &Option<String>) -> String {
 #[derive(Clone, Debug, PartialEq, Error)]
 pub enum ExprError {
     /// The source is not a well-formed expression.
-    #[error("syntax error: expected {}, found {found}{}", .expected.join(", "), opt_hint(.hint))]
+    #[error("syntax error: expected {}, found {found}{}", one_of(.expected), opt_hint(.hint))]
     Syntax {
         /// Where the parser stopped.
         span: Span,
@@ -166,7 +183,7 @@ pub enum ExprError {
         hint: String,
     },
     /// A feature of one kind where another kind is expected (whole-feature equality).
-    #[error("kind mismatch: `{left}` is a {left_kind} but `{right}` is a {right_kind}; only features of the same kind can be equal")]
+    #[error("kind mismatch: `{left}` is {} {left_kind} but `{right}` is {} {right_kind}; only features of the same kind can be equal", article(.left_kind), article(.right_kind))]
     KindMismatch {
         /// The comparison.
         span: Span,

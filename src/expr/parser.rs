@@ -28,6 +28,10 @@ fn rule_name(r: Rule) -> &'static str {
         Rule::args => "a function argument",
         Rule::paren => "`(`",
         Rule::member => "`.member`",
+        Rule::lparen => "`(`",
+        Rule::rparen => "`)`",
+        Rule::comma => "`,`",
+        Rule::dot => "`.`",
         Rule::and_op => "`&&`",
         Rule::eq_op => "`==`",
         Rule::add_op => "`+` or `-`",
@@ -111,6 +115,16 @@ fn syntax_error(src: &str, e: pest::error::Error<Rule>) -> ExprError {
                 expected.push(n);
             }
         }
+    }
+    // Operators after a complete operand read better as one item.
+    let ops = ["`&&`", "`==`", "`+` or `-`", "`*` or `/`"];
+    if expected.iter().any(|e| ops.contains(&e.as_str())) {
+        expected.retain(|e| !ops.contains(&e.as_str()));
+        expected.insert(0, "an operator (`+ - * / == &&`)".to_string());
+    }
+    if let Some(i) = expected.iter().position(|e| e == "end of input") {
+        let eoi = expected.remove(i);
+        expected.push(eoi);
     }
     if expected.is_empty() {
         expected.push("an expression".to_string());
@@ -244,7 +258,10 @@ fn build(p: Pair<Rule>) -> Result<D, ExprError> {
             let mut inner = p.into_inner();
             let (mut e, mut depth) = build(inner.next().ok_or_else(|| internal(span))?)?;
             for m in inner {
-                let id = m.into_inner().next().ok_or_else(|| internal(span))?;
+                let id = m
+                    .into_inner()
+                    .find(|q| q.as_rule() == Rule::ident)
+                    .ok_or_else(|| internal(span))?;
                 let name_span = span_of(&id);
                 let s = e.span.to(name_span);
                 (e, depth) = mk(
@@ -260,7 +277,10 @@ fn build(p: Pair<Rule>) -> Result<D, ExprError> {
             Ok((e, depth))
         }
         Rule::primary | Rule::paren | Rule::expression => {
-            let q = p.into_inner().next().ok_or_else(|| internal(span))?;
+            let q = p
+                .into_inner()
+                .find(|q| !matches!(q.as_rule(), Rule::lparen | Rule::rparen))
+                .ok_or_else(|| internal(span))?;
             let (mut e, depth) = build(q)?;
             if span.start < e.span.start || span.end > e.span.end {
                 // keep parentheses in the node's span so that errors point at `(...)`
@@ -274,8 +294,8 @@ fn build(p: Pair<Rule>) -> Result<D, ExprError> {
             let name_span = span_of(&id);
             let mut args = Vec::new();
             let mut depth = 0;
-            if let Some(a) = inner.next() {
-                for q in a.into_inner() {
+            if let Some(a) = inner.find(|q| q.as_rule() == Rule::args) {
+                for q in a.into_inner().filter(|q| q.as_rule() != Rule::comma) {
                     let (e, d) = build(q)?;
                     depth = depth.max(d);
                     args.push(e);
@@ -322,7 +342,11 @@ fn build(p: Pair<Rule>) -> Result<D, ExprError> {
         | Rule::eq_op
         | Rule::add_op
         | Rule::mul_op
-        | Rule::neg => Err(internal(span)),
+        | Rule::neg
+        | Rule::lparen
+        | Rule::rparen
+        | Rule::comma
+        | Rule::dot => Err(internal(span)),
     }
 }
 
