@@ -40,6 +40,7 @@
 //! | [`cli`] | — | the `polyfeat` command line |
 
 pub mod diag;
+pub mod engine;
 pub mod expr;
 pub mod filter;
 pub mod geometry;

@@ -582,3 +582,19 @@ impl Nmskf {
         }
     }
 }
+
+impl Nmskf {
+    /// The part of a measured wrench that the current model does not explain,
+    /// `w − Ĝ φ̂` (the whole wrench in free space): the wrench of a newly gained contact.
+    pub fn residual_wrench(&self, sample: &Sample) -> Vector6<f64> {
+        if self.blocks.is_empty() {
+            return sample.wrench;
+        }
+        let ww = self.whiten * sample.wrench;
+        let g = self.wrench_bases(sample);
+        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g;
+        let (phi, _, _, _) = self.decompose(&gw, &ww);
+        let rec = &g * DVector::from_vec(phi);
+        sample.wrench - Vector6::from_column_slice(rec.as_slice())
+    }
+}

@@ -1,0 +1,1246 @@
+//! The automatic incremental model-building procedure (IV-C, steps 1–5), driven by a
+//! compiled hypothesis library: a hypothesis bank over the library's transition graph.
+//!
+//! Per sample:
+//! 1. **Transient detection** (eq. 24): during a transient the estimates are frozen.
+//! 2. **NMSKF update** of the current CF (eqs. 15–17).
+//! 3. **SNIS test** (eq. 23). On a detection the last `m` updates are undone (a snapshot
+//!    ring keeps them) and the engine collects `W` further samples. Every transition the
+//!    graph allows from the current template — contact gain, contact loss of each EC,
+//!    false alarm — is run from the snapshot over those samples; the consistent candidate
+//!    with the fewest contacts changed wins (false alarm, then loss, then gain), so a
+//!    spurious detection is resolved as "same CF".
+//! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
+//!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
+//!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
+//! 5. **Reduced model** (Table I, F_i): the template's reduction hypotheses are compared
+//!    the same way, on top of the hypotheses already selected, and re-compared every
+//!    `reevaluate_every` samples while the CF lasts; when another one becomes more
+//!    plausible the engine switches and records the switch.
+//!
+//! The engine never prints; [`run`] returns a [`report::RunOutput`].
+
+pub mod report;
+
+use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
+use crate::compile::{CompiledHypothesis, CompiledLibrary};
+use crate::filter::consistency::{Snis, TransientDetector};
+use crate::filter::iekf::{project, unlift, CfLift, Information, Normalisation, Projection, ProjectionConfig};
+use crate::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
+use crate::geometry::Sample;
+use crate::library::{HypRef, TemplateId, TransitionId, TransitionKind};
+use crate::model::EcKind;
+use nalgebra::{DVector, Vector3};
+use report::*;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+use std::collections::{BTreeMap, VecDeque};
+
+/// Settings of the pipeline. [`EngineConfig::from_library`] takes the priors and
+/// statistical settings the library declares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EngineConfig {
+    /// Sensor noise (standard deviations of the instrument).
+    pub sensor_noise: NoiseModel,
+    /// Factor on the pose standard deviations (V-A: 5).
+    pub pose_factor: f64,
+    /// Factor on the wrench standard deviations (V-A: 50).
+    pub wrench_factor: f64,
+    /// Prior of a new contact (V-A).
+    pub prior: PriorConfig,
+    /// SNIS window `m`.
+    pub snis_window: usize,
+    /// SNIS tail probability.
+    pub snis_alpha: f64,
+    /// Transient window `n_c`.
+    pub transient_window: usize,
+    /// Transient boundary probability.
+    pub transient_boundary: f64,
+    /// Samples collected after a detection before candidates are compared.
+    pub decision_window: usize,
+    /// Re-compare the reduced models every this many samples (IV-C step 5).
+    pub reevaluate_every: usize,
+    /// Smallest force (N) that defines a new contact's direction.
+    pub min_contact_force: f64,
+    /// Projection settings.
+    pub projection: ProjectionConfig,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            sensor_noise: NoiseModel::paper_sensor(),
+            pose_factor: 5.0,
+            wrench_factor: 50.0,
+            prior: PriorConfig::default(),
+            snis_window: 6,
+            snis_alpha: 0.005,
+            transient_window: 6,
+            transient_boundary: 0.60,
+            decision_window: 20,
+            reevaluate_every: 100,
+            min_contact_force: 1.0,
+            projection: ProjectionConfig::default(),
+        }
+    }
+}
+
+impl EngineConfig {
+    /// Defaults overridden by the library's priors and statistical settings.
+    pub fn from_library(lib: &CompiledLibrary) -> Self {
+        let p = &lib.library.priors;
+        let s = &lib.library.stats;
+        EngineConfig {
+            pose_factor: p.pose_std_factor,
+            wrench_factor: p.wrench_std_factor,
+            prior: PriorConfig {
+                length_scale: p.sigma_p(),
+                sigma_abc: p.sigma_abc,
+            },
+            snis_window: s.snis_window,
+            snis_alpha: s.snis_boundary,
+            transient_window: s.transient_window,
+            transient_boundary: s.transient_boundary,
+            decision_window: s.evidence_window.max(s.snis_window),
+            ..EngineConfig::default()
+        }
+    }
+
+    fn filter_noise(&self) -> NoiseModel {
+        self.sensor_noise.inflated(self.pose_factor, self.wrench_factor)
+    }
+}
+
+/// Errors of the engine layer.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// The library has no free-space template.
+    #[error("library `{library}` has no free-space template; declare the template with no contacts so a demonstration can start in free space")]
+    NoFreeTemplate {
+        /// Library name.
+        library: String,
+    },
+    /// A template's state layout is not the EC blocks the filters use.
+    #[error("template `{template}` of library `{library}`: contact {contact} does not lay its features out as one EC block (vertex, then face); give every contact its own roles in the EC type's order")]
+    Layout {
+        /// Library name.
+        library: String,
+        /// Template name.
+        template: String,
+        /// Contact index.
+        contact: usize,
+    },
+    /// The demonstration is empty.
+    #[error("the demonstration has no samples")]
+    Empty,
+    /// A numerical failure in the filters.
+    #[error(transparent)]
+    Filter(#[from] FilterError),
+}
+
+/// Where a hypothesis is declared.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum HypSource {
+    Template(HypRef),
+    Transition(TransitionId, usize),
+}
+
+/// A selected hypothesis instance, bound to CF role indices.
+#[derive(Clone, Debug)]
+struct Selected {
+    source: HypSource,
+    instance: String,
+    /// For each role of the hypothesis' template, the current CF role it is bound to.
+    roles: Vec<usize>,
+}
+
+/// A derived feature created by a selected hypothesis.
+#[derive(Clone, Debug, PartialEq)]
+struct Created {
+    kind: String,
+    id: String,
+    parts: Vec<String>,
+}
+
+/// The current contact formation.
+#[derive(Clone)]
+struct Cf {
+    template: TemplateId,
+    /// Stable binding key of every template role (its feature id when created).
+    keys: Vec<String>,
+    /// Merges in force from earlier decisions and the primitive model: (from, into).
+    base_merges: Vec<(String, String)>,
+    /// Hypotheses in force from earlier decisions.
+    base: Vec<Selected>,
+    base_created: Vec<Created>,
+    /// The primitive model chosen after the transition into this CF.
+    primitive: Option<(Selected, String)>,
+    /// The current reduced model of this CF (None = no extra hypothesis).
+    reduction: Option<(Selected, String)>,
+    nmskf: Nmskf,
+    evidence: BTreeMap<String, f64>,
+    n_params: usize,
+    last: Option<Projection>,
+}
+
+/// Per-CF record used to build the segments.
+#[derive(Clone, Debug)]
+struct CfRecord {
+    formation: String,
+    free: bool,
+    hypothesis: String,
+    parameters: usize,
+    contacts: Vec<ContactReport>,
+    log_evidence: BTreeMap<String, f64>,
+    features: Option<FeatureSet>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Label {
+    Cf(usize),
+    Transient,
+}
+
+/// Name of the "no extra hypothesis" option compared with every reduction set.
+pub const NO_REDUCTION: &str = "no extra hypothesis";
+
+struct Engine<'a> {
+    lib: &'a CompiledLibrary,
+    cfg: EngineConfig,
+    counters: BTreeMap<String, usize>,
+    decisions: Vec<DecisionReport>,
+    model_vertices: BTreeMap<String, VertexReport>,
+    model_faces: BTreeMap<String, FaceReport>,
+    model_created: Vec<Created>,
+}
+
+fn kinds_of(lib: &CompiledLibrary, t: TemplateId) -> Vec<EcKind> {
+    lib.library.templates[t].contacts.iter().map(|c| c.ec).collect()
+}
+
+fn check_layout(lib: &CompiledLibrary) -> Result<(), EngineError> {
+    for t in &lib.library.templates {
+        let mut off = 0;
+        for (ci, c) in t.contacts.iter().enumerate() {
+            let mut o = c.offset;
+            let ok_start = c.offset == off;
+            let mut ok = ok_start;
+            for &r in &c.roles {
+                let role = &t.roles[r];
+                ok &= role.offset == o && role.contact == ci;
+                o += lib.library.kinds[role.kind].n_params();
+            }
+            ok &= o - c.offset == c.ec.model().n_params();
+            if !ok {
+                return Err(EngineError::Layout {
+                    library: lib.library.name.clone(),
+                    template: t.name.clone(),
+                    contact: ci,
+                });
+            }
+            off = o;
+        }
+    }
+    Ok(())
+}
+
+impl<'a> Engine<'a> {
+    fn hyp(&self, s: HypSource) -> &'a CompiledHypothesis {
+        match s {
+            HypSource::Template(r) => self.lib.hypothesis(r),
+            HypSource::Transition(t, i) => &self.lib.transitions[t].propose[i],
+        }
+    }
+
+    fn kind_name(&self, t: TemplateId, role: usize) -> &'a str {
+        let k = self.lib.library.templates[t].roles[role].kind;
+        &self.lib.library.kinds[k].def.name
+    }
+
+    fn fresh_id(&mut self, kind: &str) -> String {
+        let prefix: String = kind.chars().next().map(|c| c.to_string()).unwrap_or_default();
+        let c = self.counters.entry(prefix.clone()).or_insert(0);
+        *c += 1;
+        format!("{prefix}{c}")
+    }
+
+    /// Feature id of every role: its key with the merges in force applied.
+    fn ids(&self, cf: &Cf) -> Vec<String> {
+        let mut merges = cf.base_merges.clone();
+        if let Some((sel, _)) = &cf.reduction {
+            if let Some(inst) = self.instance(cf, sel) {
+                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+            }
+        }
+        resolve_ids(&cf.keys, &merges)
+    }
+
+    fn created(&self, cf: &Cf) -> Vec<Created> {
+        let mut c = cf.base_created.clone();
+        if let Some((sel, _)) = &cf.reduction {
+            if let Some(inst) = self.instance(cf, sel) {
+                c.extend(creates_of(&inst));
+            }
+        }
+        c
+    }
+
+    /// The instantiation context of a hypothesis of template `ht` bound to CF roles.
+    ///
+    /// Roles are bound by their stable keys; the existing features are the distinct
+    /// features after the base merges, each named by the key of its first role.
+    fn context(&self, cf: &Cf, roles: &[usize]) -> Context {
+        let tpl = &self.lib.library.templates[cf.template];
+        let ids = resolve_ids(&cf.keys, &cf.base_merges);
+        let created = &cf.base_created;
+        let mut existing: Vec<ExistingFeature> = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        for (r, id) in ids.iter().enumerate() {
+            if seen.insert(id.clone()) {
+                existing.push(ExistingFeature::block(
+                    cf.keys[r].clone(),
+                    self.kind_name(cf.template, r).to_string(),
+                    tpl.roles[r].offset,
+                ));
+            }
+        }
+        for c in created {
+            let parts: Option<Vec<ExistingFeature>> = c
+                .parts
+                .iter()
+                .map(|p| existing.iter().find(|e| &e.id == p).cloned())
+                .collect();
+            if let Some(parts) = parts {
+                existing.push(ExistingFeature {
+                    id: c.id.clone(),
+                    kind: c.kind.clone(),
+                    place: Place::Parts(parts),
+                });
+            }
+        }
+        Context {
+            roles: roles
+                .iter()
+                .map(|&r| RoleBinding {
+                    id: cf.keys[r].clone(),
+                    offset: tpl.roles[r].offset,
+                })
+                .collect(),
+            existing,
+            n_state: tpl.n_params,
+        }
+    }
+
+    fn instance(&self, cf: &Cf, sel: &Selected) -> Option<Instance> {
+        let h = self.hyp(sel.source);
+        let ctx = self.context(cf, &sel.roles);
+        h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance)
+    }
+
+    /// Constraint instances in force (base, primitive and, optionally, the reduction).
+    fn in_force(&self, cf: &Cf, with_reduction: bool) -> Vec<Instance> {
+        let mut v: Vec<Instance> = cf.base.iter().filter_map(|s| self.instance(cf, s)).collect();
+        if let Some((s, _)) = &cf.primitive {
+            if let Some(i) = self.instance(cf, s) {
+                v.push(i);
+            }
+        }
+        if with_reduction {
+            if let Some((s, _)) = &cf.reduction {
+                if let Some(i) = self.instance(cf, s) {
+                    v.push(i);
+                }
+            }
+        }
+        v
+    }
+
+    fn evaluate(&self, cf: &Cf, info: &Information, cons: &[&Instance]) -> Result<Projection, FilterError> {
+        let kinds = kinds_of(self.lib, cf.template);
+        let lift = CfLift::new(&kinds);
+        let norm = Normalisation::new(&kinds);
+        let post_lin = cf.nmskf.posterior();
+        let x_init = match &cf.last {
+            Some(p) if p.x.len() == post_lin.lin.len() => p.x.clone(),
+            _ => unlift(&kinds, &post_lin.mu, &post_lin.lin),
+        };
+        let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
+        let first = project(info, &lift, &norm, &refs, &x_init, &self.cfg.projection);
+        // A second start from the unlifted NMSKF mean guards against a stale start.
+        let alt = unlift(&kinds, &post_lin.mu, &post_lin.lin);
+        match first {
+            Ok(p) if p.converged => Ok(p),
+            _ => {
+                let second = project(info, &lift, &norm, &refs, &alt, &self.cfg.projection);
+                match (first, second) {
+                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence { b } else { a }),
+                    (Ok(a), Err(_)) => Ok(a),
+                    (Err(_), Ok(b)) => Ok(b),
+                    (Err(e), Err(_)) => Err(e),
+                }
+            }
+        }
+    }
+
+    /// Compare the reduction hypotheses of the CF's template (plus "no extra
+    /// hypothesis") and select the most plausible (IV-C step 5).
+    fn select_reduction(&mut self, cf: &mut Cf, at: usize) -> Result<(), FilterError> {
+        if cf.nmskf.n_contacts() == 0 {
+            return Ok(());
+        }
+        let post = cf.nmskf.posterior();
+        let info = Information::from_posterior(&post)?;
+        let base = self.in_force(cf, false);
+        let base_refs: Vec<&Instance> = base.iter().collect();
+        let mut best: Option<(f64, Option<(Selected, String)>, Projection)> = None;
+        let mut evidence = BTreeMap::new();
+        if let Ok(p) = self.evaluate(cf, &info, &base_refs) {
+            evidence.insert(NO_REDUCTION.to_string(), p.log_evidence);
+            best = Some((p.log_evidence, None, p));
+        }
+        let t = cf.template;
+        let n_roles = self.lib.library.templates[t].roles.len();
+        let identity: Vec<usize> = (0..n_roles).collect();
+        for (i, h) in self.lib.hypotheses[t].iter().enumerate() {
+            let ctx = self.context(cf, &identity);
+            for inst in h.instantiate(&ctx) {
+                let mut refs = base_refs.clone();
+                refs.push(&inst);
+                let Ok(p) = self.evaluate(cf, &info, &refs) else {
+                    continue;
+                };
+                let name = inst.name.clone();
+                evidence.insert(name.clone(), p.log_evidence);
+                if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+                    let sel = Selected {
+                        source: HypSource::Template(HypRef { template: t, index: i }),
+                        instance: inst.name.clone(),
+                        roles: identity.clone(),
+                    };
+                    best = Some((p.log_evidence, Some((sel, name)), p));
+                }
+            }
+        }
+        if let Some((_, choice, proj)) = best {
+            let old = cf.reduction.as_ref().map(|r| r.1.clone());
+            let new = choice.as_ref().map(|r| r.1.clone());
+            if old != new {
+                let what = if cf.evidence.is_empty() { "reduction" } else { "switch" };
+                self.decisions.push(DecisionReport {
+                    sample: at,
+                    what: what.into(),
+                    detail: format!(
+                        "{}: {} ({} parameters)",
+                        self.lib.library.templates[t].name,
+                        new.clone().unwrap_or_else(|| NO_REDUCTION.into()),
+                        proj.n_params
+                    ),
+                });
+            }
+            cf.reduction = choice;
+            cf.n_params = proj.n_params;
+            for (k, v) in &evidence {
+                cf.evidence.insert(k.clone(), *v);
+            }
+            self.relinearise(cf, &proj);
+            cf.last = Some(proj);
+        }
+        Ok(())
+    }
+
+    fn relinearise(&self, cf: &mut Cf, p: &Projection) {
+        let kinds = kinds_of(self.lib, cf.template);
+        let mut o = 0;
+        for (i, k) in kinds.iter().enumerate() {
+            let n = k.model().n_params();
+            cf.nmskf.set_linearisation(i, &p.x.as_slice()[o..o + n]);
+            o += n;
+        }
+    }
+
+    /// Feature estimates of the CF at its current projection.
+    fn features(&mut self, cf: &Cf) -> Option<FeatureSet> {
+        let p = cf.last.as_ref()?;
+        let ids = self.ids(cf);
+        let tpl = &self.lib.library.templates[cf.template];
+        let mut set = FeatureSet::default();
+        let mut seen = std::collections::BTreeSet::new();
+        for (r, id) in ids.iter().enumerate() {
+            if !seen.insert(id.clone()) {
+                continue;
+            }
+            let o = tpl.roles[r].offset;
+            let kind = self.kind_name(cf.template, r);
+            let n = self.lib.library.kinds[tpl.roles[r].kind].n_params();
+            let cov: Vec<Vec<f64>> = (0..n)
+                .map(|i| (0..n).map(|j| p.cov[(o + i, o + j)]).collect())
+                .collect();
+            if n == 3 && kind == "vertex" {
+                let v = VertexReport {
+                    id: id.clone(),
+                    position: [p.x[o], p.x[o + 1], p.x[o + 2]],
+                    covariance: cov,
+                };
+                self.model_vertices.insert(id.clone(), v.clone());
+                set.object_vertices.push(v);
+            } else if n == 4 {
+                let f = FaceReport {
+                    id: id.clone(),
+                    normal: [p.x[o], p.x[o + 1], p.x[o + 2]],
+                    offset: p.x[o + 3],
+                    covariance: cov,
+                };
+                if self.lib.library.kinds[tpl.roles[r].kind].side == crate::library::Side::Environment {
+                    self.model_faces.insert(id.clone(), f.clone());
+                    set.environment_faces.push(f);
+                }
+            }
+        }
+        for c in self.created(cf) {
+            if !self.model_created.contains(&c) {
+                self.model_created.push(c);
+            }
+        }
+        Some(set)
+    }
+
+    fn record(&mut self, cf: &Cf) -> CfRecord {
+        let tpl = &self.lib.library.templates[cf.template];
+        let ids = self.ids(cf);
+        let contacts = tpl
+            .contacts
+            .iter()
+            .map(|c| ContactReport {
+                ty: c.ec.name().to_string(),
+                vertex: c.roles.first().map(|&r| ids[r].clone()).unwrap_or_default(),
+                face: c.roles.get(1).map(|&r| ids[r].clone()).unwrap_or_default(),
+            })
+            .collect();
+        let hypothesis = match (&cf.primitive, &cf.reduction) {
+            (_, Some((_, r))) => r.clone(),
+            (Some((_, p)), None) => p.clone(),
+            (None, None) => {
+                if tpl.contacts.is_empty() {
+                    "free space".into()
+                } else {
+                    NO_REDUCTION.into()
+                }
+            }
+        };
+        let features = if tpl.contacts.is_empty() {
+            None
+        } else {
+            self.features(cf)
+        };
+        CfRecord {
+            formation: tpl.name.clone(),
+            free: tpl.contacts.is_empty(),
+            hypothesis,
+            parameters: cf.n_params,
+            contacts,
+            log_evidence: cf.evidence.clone(),
+            features,
+        }
+    }
+}
+
+/// Feature ids of roles: keys mapped through the merges (transitively).
+fn resolve_ids(keys: &[String], merges: &[(String, String)]) -> Vec<String> {
+    keys.iter()
+        .map(|k| {
+            let mut id = k.clone();
+            for _ in 0..=merges.len() {
+                match merges.iter().find(|m| m.0 == id) {
+                    Some(m) if m.1 != id => id = m.1.clone(),
+                    _ => break,
+                }
+            }
+            id
+        })
+        .collect()
+}
+
+fn creates_of(inst: &Instance) -> Vec<Created> {
+    inst.creates
+        .iter()
+        .map(|c| {
+            let mut parts = Vec::new();
+            if let Place::Parts(ps) = &c.feature.place {
+                parts = ps.iter().map(|p| p.id.clone()).collect();
+            }
+            Created {
+                kind: c.kind.clone(),
+                id: c.feature.id.clone(),
+                parts,
+            }
+        })
+        .collect()
+}
+
+/// A candidate structural change after a detection.
+#[derive(Clone)]
+struct Candidate {
+    transition: Option<TransitionId>,
+    rank: usize,
+    cf: Cf,
+    stat: f64,
+    dof: usize,
+    infos: Vec<crate::filter::nmskf::UpdateInfo>,
+}
+
+fn p_value(stat: f64, dof: usize) -> f64 {
+    if dof == 0 {
+        return 1.0;
+    }
+    match ChiSquared::new(dof as f64) {
+        Ok(d) => 1.0 - d.cdf(stat.max(0.0)),
+        Err(_) => 0.0,
+    }
+}
+
+/// Run the pipeline over a demonstration.
+pub fn run(
+    lib: &CompiledLibrary,
+    cfg: &EngineConfig,
+    samples: &[Sample],
+    progress: &mut dyn FnMut(usize),
+) -> Result<RunOutput, EngineError> {
+    if samples.is_empty() {
+        return Err(EngineError::Empty);
+    }
+    check_layout(lib)?;
+    let free = lib.library.free.ok_or_else(|| EngineError::NoFreeTemplate {
+        library: lib.library.name.clone(),
+    })?;
+    let mut eng = Engine {
+        lib,
+        cfg: *cfg,
+        counters: BTreeMap::new(),
+        decisions: Vec::new(),
+        model_vertices: BTreeMap::new(),
+        model_faces: BTreeMap::new(),
+        model_created: Vec::new(),
+    };
+    let noise = cfg.filter_noise();
+    let ncfg = NmskfConfig::new(noise);
+    let mut cf = Cf {
+        template: free,
+        keys: vec![],
+        base_merges: vec![],
+        base: vec![],
+        base_created: vec![],
+        primitive: None,
+        reduction: None,
+        nmskf: Nmskf::new(ncfg)?,
+        evidence: BTreeMap::new(),
+        n_params: 0,
+        last: None,
+    };
+    let m = cfg.snis_window.max(1);
+    let mut snis = Snis::new(m, cfg.snis_alpha);
+    let mut transient = TransientDetector::new(cfg.transient_window, &noise.wrench, cfg.transient_boundary)
+        .ok_or(FilterError::NotPositiveDefinite {
+            what: "wrench noise covariance",
+            dim: 6,
+        })?;
+    let mut records: Vec<CfRecord> = Vec::new();
+    let mut labels: Vec<Label> = Vec::with_capacity(samples.len());
+    let mut trace: Vec<TraceRow> = Vec::with_capacity(samples.len());
+    let mut decomposition: Vec<DecompositionRow> = Vec::with_capacity(samples.len());
+    // Snapshots of the CF before each of the last m updates, with the sample index.
+    let mut ring: VecDeque<(usize, Cf)> = VecDeque::with_capacity(m + 1);
+    let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
+    let mut since_eval = 0usize;
+    let cf_index = |records: &Vec<CfRecord>| records.len();
+
+    for (k, s) in samples.iter().enumerate() {
+        progress(k);
+        let tv = transient.push(&s.wrench);
+        let t_row = |nis: f64, sv: Option<crate::filter::consistency::SnisValue>| TraceRow {
+            t: s.t,
+            nis,
+            snis: sv.map_or(f64::NAN, |v| v.snis),
+            snis_boundary: sv.map_or(f64::NAN, |v| v.boundary),
+            transient: tv.statistic,
+            transient_boundary: tv.boundary,
+        };
+        if tv.transient {
+            labels.push(Label::Transient);
+            trace.push(t_row(f64::NAN, None));
+            decomposition.push(DecompositionRow {
+                t: s.t,
+                segment: usize::MAX,
+                phi: vec![],
+                phi_std: vec![],
+                residual_force: f64::NAN,
+                residual_moment: f64::NAN,
+            });
+            continue;
+        }
+        if let Some((det, snap, buf)) = deciding.as_mut() {
+            buf.push(k);
+            labels.push(Label::Cf(usize::MAX));
+            trace.push(t_row(f64::NAN, None));
+            decomposition.push(DecompositionRow {
+                t: s.t,
+                segment: usize::MAX,
+                phi: vec![],
+                phi_std: vec![],
+                residual_force: f64::NAN,
+                residual_moment: f64::NAN,
+            });
+            if buf.len() < cfg.decision_window {
+                continue;
+            }
+            let (det, snap, buf) = (*det, snap.clone(), buf.clone());
+            deciding = None;
+            // Close the old CF's record at its restored state.
+            let mut old = snap.clone();
+            eng.select_reduction(&mut old, det)?;
+            let rec = eng.record(&old);
+            let (chosen, kind_text) = decide(&mut eng, &old, &buf, samples, det)?;
+            let same = chosen.transition.is_none();
+            if same {
+                eng.decisions.push(DecisionReport {
+                    sample: det,
+                    what: "false-alarm".into(),
+                    detail: format!("{}: same CF", rec.formation),
+                });
+            } else {
+                eng.decisions.push(DecisionReport {
+                    sample: det,
+                    what: "transition".into(),
+                    detail: kind_text,
+                });
+            }
+            let old_idx = cf_index(&records);
+            records.push(rec);
+            let new_idx = if same {
+                // Same CF: keep one record for it (replace on close).
+                records.pop();
+                old_idx
+            } else {
+                cf_index(&records)
+            };
+            // Relabel the buffered samples and fill their traces.
+            for (j, &ks) in buf.iter().enumerate() {
+                labels[ks] = Label::Cf(new_idx);
+                if let Some(info) = chosen.infos.get(j) {
+                    trace[ks].nis = info.nis;
+                    decomposition[ks] = DecompositionRow {
+                        t: samples[ks].t,
+                        segment: new_idx,
+                        phi: info.phi.clone(),
+                        phi_std: info.phi_std.clone(),
+                        residual_force: info.residual[0],
+                        residual_moment: info.residual[1],
+                    };
+                }
+            }
+            for l in labels.iter_mut() {
+                if *l == Label::Cf(usize::MAX) {
+                    *l = Label::Cf(new_idx);
+                }
+            }
+            cf = chosen.cf;
+            if same {
+                cf.evidence = old.evidence.clone();
+            }
+            snis.reset();
+            ring.clear();
+            since_eval = 0;
+            continue;
+        }
+        // Tracking.
+        ring.push_back((k, cf.clone()));
+        while ring.len() > m {
+            ring.pop_front();
+        }
+        let info = cf.nmskf.update(s)?;
+        let sv = snis.push(info.nis, info.n_h);
+        labels.push(Label::Cf(cf_index(&records)));
+        trace.push(t_row(info.nis, Some(sv)));
+        decomposition.push(DecompositionRow {
+            t: s.t,
+            segment: cf_index(&records),
+            phi: info.phi.clone(),
+            phi_std: info.phi_std.clone(),
+            residual_force: info.residual[0],
+            residual_moment: info.residual[1],
+        });
+        if sv.fired {
+            // Undo the last m updates (III-C).
+            let (k0, snap) = ring.pop_front().expect("ring holds m snapshots when SNIS fires");
+            for kk in k0..=k {
+                if labels[kk] != Label::Transient {
+                    labels[kk] = Label::Cf(usize::MAX);
+                }
+            }
+            deciding = Some((k, snap, Vec::new()));
+            ring.clear();
+            continue;
+        }
+        since_eval += 1;
+        if cf.nmskf.n_contacts() > 0 && since_eval >= cfg.reevaluate_every {
+            since_eval = 0;
+            eng.select_reduction(&mut cf, k)?;
+        }
+    }
+    progress(samples.len());
+    // Close the last CF (or a pending decision: the window ran out).
+    if let Some((det, snap, buf)) = deciding.take() {
+        let mut c = snap;
+        for &ks in &buf {
+            let info = c.nmskf.update(&samples[ks])?;
+            trace[ks].nis = info.nis;
+        }
+        eng.select_reduction(&mut c, det)?;
+        let idx = cf_index(&records);
+        for l in labels.iter_mut() {
+            if *l == Label::Cf(usize::MAX) {
+                *l = Label::Cf(idx);
+            }
+        }
+        let rec = eng.record(&c);
+        records.push(rec);
+    } else {
+        eng.select_reduction(&mut cf, samples.len() - 1)?;
+        let rec = eng.record(&cf);
+        records.push(rec);
+    }
+    let segments = build_segments(&labels, &records);
+    // Decomposition rows name their segment index in the output.
+    let mut seg_of = vec![0usize; samples.len()];
+    for (i, sg) in segments.iter().enumerate() {
+        for v in seg_of.iter_mut().take(sg.end + 1).skip(sg.start) {
+            *v = i;
+        }
+    }
+    for (k, row) in decomposition.iter_mut().enumerate() {
+        row.segment = seg_of[k];
+    }
+    let object_edges = eng
+        .model_created
+        .iter()
+        .filter(|c| c.parts.len() == 2)
+        .filter_map(|c| {
+            let a = eng.model_vertices.get(&c.parts[0])?;
+            let b = eng.model_vertices.get(&c.parts[1])?;
+            let d = Vector3::from(b.position) - Vector3::from(a.position);
+            let d = if d.norm() > 0.0 { d.normalize() } else { d };
+            Some(EdgeReport {
+                id: c.id.clone(),
+                vertices: [c.parts[0].clone(), c.parts[1].clone()],
+                direction: [d[0], d[1], d[2]],
+            })
+        })
+        .collect();
+    let object_faces = eng
+        .model_created
+        .iter()
+        .filter(|c| c.parts.len() >= 3)
+        .map(|c| {
+            let pts: Vec<Vector3<f64>> = c
+                .parts
+                .iter()
+                .filter_map(|p| eng.model_vertices.get(p).map(|v| Vector3::from(v.position)))
+                .collect();
+            let (normal, offset) = if pts.len() >= 3 {
+                let n = (pts[1] - pts[0]).cross(&(pts[2] - pts[0]));
+                if n.norm() > 0.0 {
+                    let n = n.normalize();
+                    (n, n.dot(&pts[0]))
+                } else {
+                    (Vector3::zeros(), 0.0)
+                }
+            } else {
+                (Vector3::zeros(), 0.0)
+            };
+            ObjectFaceReport {
+                id: c.id.clone(),
+                vertices: c.parts.clone(),
+                normal: [normal[0], normal[1], normal[2]],
+                offset,
+            }
+        })
+        .collect();
+    let model = ModelReport {
+        library: lib.library.name.clone(),
+        samples: samples.len(),
+        segments,
+        environment_faces: eng.model_faces.values().cloned().collect(),
+        object_vertices: eng.model_vertices.values().cloned().collect(),
+        object_edges,
+        object_faces,
+        decisions: eng.decisions,
+    };
+    Ok(RunOutput {
+        model,
+        decomposition,
+        trace,
+    })
+}
+
+fn build_segments(labels: &[Label], records: &[CfRecord]) -> Vec<SegmentReport> {
+    let mut out: Vec<SegmentReport> = Vec::new();
+    let mut start = 0;
+    for k in 1..=labels.len() {
+        if k < labels.len() && labels[k] == labels[start] {
+            continue;
+        }
+        let seg = match labels[start] {
+            Label::Transient => SegmentReport {
+                start,
+                end: k - 1,
+                kind: SegmentKind::Transient,
+                formation: "transient".into(),
+                hypothesis: String::new(),
+                parameters: 0,
+                contacts: vec![],
+                log_evidence: BTreeMap::new(),
+                features: None,
+            },
+            Label::Cf(i) => {
+                let r = records.get(i).or(records.last());
+                match r {
+                    Some(r) => SegmentReport {
+                        start,
+                        end: k - 1,
+                        kind: if r.free {
+                            SegmentKind::Free
+                        } else {
+                            SegmentKind::Contact
+                        },
+                        formation: r.formation.clone(),
+                        hypothesis: r.hypothesis.clone(),
+                        parameters: r.parameters,
+                        contacts: r.contacts.clone(),
+                        log_evidence: r.log_evidence.clone(),
+                        features: r.features.clone(),
+                    },
+                    None => continue,
+                }
+            }
+        };
+        // Merge with the previous segment when it is the same CF record.
+        if let Some(last) = out.last_mut() {
+            if last.kind == seg.kind && last.formation == seg.formation && last.end + 1 == seg.start && labels[last.start] == labels[start] {
+                last.end = seg.end;
+                start = k;
+                continue;
+            }
+        }
+        out.push(seg);
+        start = k;
+    }
+    out
+}
+
+/// Steps 3–4: compare the transitions the graph allows from the snapshot's template
+/// over the buffered samples, then the primitive models after the chosen one.
+fn decide(
+    eng: &mut Engine,
+    snap: &Cf,
+    buf: &[usize],
+    samples: &[Sample],
+    det: usize,
+) -> Result<(Candidate, String), EngineError> {
+    let lib = eng.lib;
+    let from = snap.template;
+    let mut cands: Vec<Candidate> = Vec::new();
+    // False alarm: the same CF.
+    cands.push(Candidate {
+        transition: None,
+        rank: 0,
+        cf: snap.clone(),
+        stat: 0.0,
+        dof: 0,
+        infos: vec![],
+    });
+    for tid in lib.transitions_from(from) {
+        let tr = &lib.transitions[tid].transition;
+        if tr.kind == TransitionKind::FalseAlarm || tr.to == from && tr.kind != TransitionKind::Gain {
+            continue;
+        }
+        let Some(cf) = transform(eng, snap, tid, buf, samples, det)? else {
+            continue;
+        };
+        let rank = match tr.kind {
+            TransitionKind::Loss => 1,
+            _ => 2,
+        };
+        cands.push(Candidate {
+            transition: Some(tid),
+            rank,
+            cf,
+            stat: 0.0,
+            dof: 0,
+            infos: vec![],
+        });
+    }
+    for c in cands.iter_mut() {
+        for &ks in buf {
+            match c.cf.nmskf.update(&samples[ks]) {
+                Ok(info) => {
+                    c.stat += info.nis;
+                    c.dof += info.n_h;
+                    c.infos.push(info);
+                }
+                Err(_) => {
+                    c.stat = f64::INFINITY;
+                    break;
+                }
+            }
+        }
+    }
+    let alpha = eng.cfg.snis_alpha;
+    let consistent: Vec<usize> = (0..cands.len())
+        .filter(|&i| cands[i].stat.is_finite() && p_value(cands[i].stat, cands[i].dof) > alpha)
+        .collect();
+    let pick = if consistent.is_empty() {
+        // None is consistent: the least inconsistent (standardised χ² excess).
+        (0..cands.len())
+            .min_by(|&a, &b| {
+                let z = |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
+                z(&cands[a]).partial_cmp(&z(&cands[b])).unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(0)
+    } else {
+        // Fewest contacts changed, then the most consistent.
+        *consistent
+            .iter()
+            .min_by(|&&a, &&b| {
+                (cands[a].rank, -p_value(cands[a].stat, cands[a].dof))
+                    .partial_cmp(&(cands[b].rank, -p_value(cands[b].stat, cands[b].dof)))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(&0)
+    };
+    let mut chosen = cands.swap_remove(pick);
+    let text = match chosen.transition {
+        None => "same CF".to_string(),
+        Some(tid) => {
+            let tr = &lib.transitions[tid].transition;
+            format!(
+                "{} → {} ({})",
+                lib.library.templates[tr.from].name,
+                lib.library.templates[tr.to].name,
+                match tr.kind {
+                    TransitionKind::Gain => "contact gain",
+                    TransitionKind::Loss => "contact loss",
+                    TransitionKind::FalseAlarm => "false alarm",
+                }
+            )
+        }
+    };
+    if let Some(tid) = chosen.transition {
+        select_primitive(eng, &mut chosen.cf, tid, det)?;
+        eng.select_reduction(&mut chosen.cf, det)?;
+    }
+    Ok((chosen, text))
+}
+
+/// Apply a transition to the snapshot CF: remap roles and hypotheses, add or remove
+/// the NMSKF block.
+fn transform(
+    eng: &mut Engine,
+    snap: &Cf,
+    tid: TransitionId,
+    buf: &[usize],
+    samples: &[Sample],
+    det: usize,
+) -> Result<Option<Cf>, EngineError> {
+    let lib = eng.lib;
+    let tr = &lib.transitions[tid].transition;
+    let from_t = &lib.library.templates[tr.from];
+    let to_t = &lib.library.templates[tr.to];
+    // Block order must be preserved (the new contact last, the others in order).
+    let mut prev = None;
+    for m in tr.contact_map.iter().flatten() {
+        if prev.is_some_and(|p| *m <= p) {
+            return Ok(None);
+        }
+        prev = Some(*m);
+    }
+    if let Some(nc) = tr.new_contact {
+        if nc + 1 != to_t.contacts.len() {
+            return Ok(None);
+        }
+    }
+    let mut merges = snap.base_merges.clone();
+    if let Some((sel, _)) = &snap.reduction {
+        if let Some(inst) = eng.instance(snap, sel) {
+            merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+        }
+    }
+    let mut role_map: Vec<Option<usize>> = vec![None; from_t.roles.len()];
+    for (ci, c) in from_t.contacts.iter().enumerate() {
+        if let Some(Some(nci)) = tr.contact_map.get(ci) {
+            for (q, &r) in c.roles.iter().enumerate() {
+                role_map[r] = to_t.contacts[*nci].roles.get(q).copied();
+            }
+        }
+    }
+    let mut keys: Vec<String> = vec![String::new(); to_t.roles.len()];
+    for (r, m) in role_map.iter().enumerate() {
+        if let Some(nr) = m {
+            keys[*nr] = snap.keys[r].clone();
+        }
+    }
+    let mut selected: Vec<Selected> = snap.base.clone();
+    if let Some(p) = &snap.primitive {
+        selected.push(p.0.clone());
+    }
+    if let Some(r) = &snap.reduction {
+        selected.push(r.0.clone());
+    }
+    let base: Vec<Selected> = selected
+        .into_iter()
+        .filter_map(|s| {
+            let roles: Option<Vec<usize>> = s.roles.iter().map(|&r| role_map.get(r).copied().flatten()).collect();
+            roles.map(|roles| Selected { roles, ..s })
+        })
+        .collect();
+    let mut created = eng.created(snap);
+    created.retain(|c| c.parts.iter().all(|p| keys.contains(p)));
+    merges.retain(|m| keys.contains(&m.0) && keys.contains(&m.1));
+    let mut nmskf = snap.nmskf.clone();
+    match tr.kind {
+        TransitionKind::Gain => {
+            let nc = tr.new_contact.unwrap_or(to_t.contacts.len() - 1);
+            let contact = &to_t.contacts[nc];
+            for &r in &contact.roles {
+                let kind = lib.library.kinds[to_t.roles[r].kind].def.name.clone();
+                keys[r] = eng.fresh_id(&kind);
+            }
+            let Some(prior) = new_contact_prior(eng, snap, contact.ec, buf, samples, det) else {
+                return Ok(None);
+            };
+            nmskf.add_contact(contact.ec, &prior.0, &prior.1)?;
+        }
+        TransitionKind::Loss => {
+            let lost = tr.lost_contact.unwrap_or(0);
+            nmskf.remove_contact(lost);
+        }
+        TransitionKind::FalseAlarm => {}
+    }
+    Ok(Some(Cf {
+        template: tr.to,
+        keys,
+        base_merges: merges,
+        base,
+        base_created: created,
+        primitive: None,
+        reduction: None,
+        nmskf,
+        evidence: BTreeMap::new(),
+        n_params: to_t.n_params,
+        last: None,
+    }))
+}
+
+/// Prior of a new contact: the V-A covariances around an estimate read off the
+/// wrench the current model does not explain, averaged over the first buffered
+/// samples; the face normal is oriented by the approach velocity (eqs. 5–6).
+fn new_contact_prior(
+    eng: &Engine,
+    snap: &Cf,
+    kind: EcKind,
+    buf: &[usize],
+    samples: &[Sample],
+    det: usize,
+) -> Option<(DVector<f64>, nalgebra::DMatrix<f64>)> {
+    let cov = default_prior_cov(kind, &eng.cfg.prior);
+    if kind != EcKind::VertexFace {
+        let np = kind.model().n_params();
+        let mut x = DVector::zeros(np);
+        if np >= 7 {
+            x[5] = 1.0;
+        }
+        return Some((x, cov));
+    }
+    let mut p = Vector3::zeros();
+    let mut n = Vector3::zeros();
+    let mut cnt = 0.0;
+    for &ks in buf.iter().take(8) {
+        let s = &samples[ks];
+        let r = snap.nmskf.residual_wrench(s);
+        if let Some(x) = crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force) {
+            p += Vector3::new(x[0], x[1], x[2]);
+            n += Vector3::new(x[3], x[4], x[5]);
+            cnt += 1.0;
+        }
+    }
+    if cnt == 0.0 {
+        return None;
+    }
+    p /= cnt;
+    let mut n = n.normalize();
+    // Approach velocity of the contact point before the detection (eqs. 5–6).
+    let back = det.saturating_sub(eng.cfg.snis_window + 5);
+    let s0 = &samples[back];
+    let s1 = &samples[det.min(samples.len() - 1)];
+    let v = s1.pose.transform(&p) - s0.pose.transform(&p);
+    if crate::model::unilateral_sign(&n, &v) < 0.0 && v.norm() > 1e-4 && cnt < 1.0 {
+        n = -n;
+    }
+    let s = &samples[buf[0]];
+    let d = n.dot(&s.pose.transform(&p));
+    let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);
+    Some((x, cov))
+}
+
+/// Step 4: the hypotheses proposed after a transition (Table I, TR_i).
+fn select_primitive(eng: &mut Engine, cf: &mut Cf, tid: TransitionId, det: usize) -> Result<(), EngineError> {
+    let lib = eng.lib;
+    let props = &lib.transitions[tid].propose;
+    if props.is_empty() {
+        return Ok(());
+    }
+    let post = cf.nmskf.posterior();
+    let info = Information::from_posterior(&post)?;
+    let base = eng.in_force(cf, false);
+    let n_roles = lib.library.templates[cf.template].roles.len();
+    let identity: Vec<usize> = (0..n_roles).collect();
+    let mut best: Option<(f64, Selected, Projection)> = None;
+    for (i, h) in props.iter().enumerate() {
+        let ctx = eng.context(cf, &identity);
+        for inst in h.instantiate(&ctx) {
+            let mut refs: Vec<&Instance> = base.iter().collect();
+            refs.push(&inst);
+            let Ok(p) = eng.evaluate(cf, &info, &refs) else {
+                continue;
+            };
+            cf.evidence.insert(inst.name.clone(), p.log_evidence);
+            if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+                best = Some((
+                    p.log_evidence,
+                    Selected {
+                        source: HypSource::Transition(tid, i),
+                        instance: inst.name.clone(),
+                        roles: identity.clone(),
+                    },
+                    p,
+                ));
+            }
+        }
+    }
+    if let Some((_, sel, proj)) = best {
+        if let Some(inst) = eng.instance(cf, &sel) {
+            cf.base_merges
+                .extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+            cf.base_created.extend(creates_of(&inst));
+        }
+        eng.decisions.push(DecisionReport {
+            sample: det,
+            what: "primitive".into(),
+            detail: format!("{}: {}", lib.library.templates[cf.template].name, sel.instance),
+        });
+        let name = sel.instance.clone();
+        cf.primitive = Some((sel, name));
+        cf.n_params = proj.n_params;
+        eng.relinearise(cf, &proj);
+        cf.last = Some(proj);
+    }
+    Ok(())
+}
