@@ -39,6 +39,7 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
-pub mod geometry;
 pub mod filter;
+pub mod geometry;
 pub mod model;
+pub mod sim;
