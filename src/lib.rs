@@ -39,6 +39,7 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
+pub mod compile;
 pub mod diag;
 pub mod engine;
 pub mod expr;
@@ -47,4 +48,4 @@ pub mod geometry;
 pub mod io;
 pub mod library;
 pub mod model;
-pub mod compile;
+pub mod sim;
