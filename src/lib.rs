@@ -39,10 +39,11 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
+pub mod cli;
+pub mod compile;
 pub mod diag;
 pub mod expr;
 pub mod filter;
 pub mod geometry;
 pub mod library;
 pub mod model;
-pub mod compile;

@@ -136,7 +136,9 @@ pub enum CompileError {
         span: Loc,
     },
     /// A given hypothesis that uses a role the current template lacks.
-    #[error("given hypothesis `{given}` uses role `{role}`, which template `{template}` does not have")]
+    #[error(
+        "given hypothesis `{given}` uses role `{role}`, which template `{template}` does not have"
+    )]
     GivenRole {
         /// The given hypothesis.
         given: String,
@@ -329,13 +331,16 @@ fn expr_label(e: &ExprError) -> &'static str {
 fn expr_help(e: &ExprError) -> Option<String> {
     match e {
         ExprError::UnknownIdent {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         }
         | ExprError::UnknownMember {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         }
         | ExprError::UnknownFunction {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         } => Some(format!("did you mean `{s}`?")),
         _ => None,
     }

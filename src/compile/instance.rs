@@ -208,7 +208,11 @@ impl Constraints for Instance {
             Ok(g) => g,
             Err(p) => p.into_inner(),
         };
-        let Scratch { ws, res: rbuf, jac: jbuf } = &mut *guard;
+        let Scratch {
+            ws,
+            res: rbuf,
+            jac: jbuf,
+        } = &mut *guard;
         let mut row = 0;
         let mut failed = bad;
         if !bad {

@@ -17,7 +17,9 @@ mod error;
 mod instance;
 
 pub use error::CompileError;
-pub use instance::{Context, CreatedFeature, ExistingFeature, Instance, MergeRecord, Place, RoleBinding};
+pub use instance::{
+    Context, CreatedFeature, ExistingFeature, Instance, MergeRecord, Place, RoleBinding,
+};
 
 use crate::diag::{did_you_mean, Diagnostic, SourceFile};
 use crate::expr::{self, Binding, Expr, ExprKind, FeatureBinding, MapScope};
@@ -70,6 +72,8 @@ pub struct Variant {
 enum PartRef {
     Role(usize),
     Var(usize),
+    /// Part `.1` of existing variable `.0` (`e.a`).
+    VarPart(usize, usize),
 }
 
 /// The analysis of one instance in the typical context.
@@ -168,7 +172,9 @@ impl CompiledHypothesis {
                     .iter()
                     .filter(|f| f.kind == v.kind)
                     .filter(|f| match f.place {
-                        Place::Block(o) => !named.contains(&o) && !named_ids.contains(&f.id.as_str()),
+                        Place::Block(o) => {
+                            !named.contains(&o) && !named_ids.contains(&f.id.as_str())
+                        }
                         Place::Parts(_) => true,
                     })
                     .collect()
@@ -181,8 +187,11 @@ impl CompiledHypothesis {
         loop {
             let chosen: Vec<&ExistingFeature> =
                 assign.iter().zip(&cands).map(|(&i, c)| c[i]).collect();
-            let distinct = (0..chosen.len())
-                .all(|i| (0..i).all(|j| chosen[i].id != chosen[j].id || self.existing[i].kind != self.existing[j].kind));
+            let distinct = (0..chosen.len()).all(|i| {
+                (0..i).all(|j| {
+                    chosen[i].id != chosen[j].id || self.existing[i].kind != self.existing[j].kind
+                })
+            });
             if distinct {
                 for v in &self.variants {
                     if let Some(inst) = self.build_instance(ctx, v, &chosen) {
@@ -209,7 +218,12 @@ impl CompiledHypothesis {
         }
     }
 
-    fn build_instance(&self, ctx: &Context, v: &Variant, chosen: &[&ExistingFeature]) -> Option<Instance> {
+    fn build_instance(
+        &self,
+        ctx: &Context,
+        v: &Variant,
+        chosen: &[&ExistingFeature],
+    ) -> Option<Instance> {
         let mut offsets = vec![0usize; self.n_slots];
         let mut slot_ids: Vec<String> = vec![String::new(); self.n_slots];
         let n_roles = self.existing.first().map_or(self.n_slots, |e| e.first_slot);
@@ -241,8 +255,14 @@ impl CompiledHypothesis {
             for m in cc.merges() {
                 merges.push(MergeRecord {
                     kind: m.kind.clone(),
-                    from: slot_ids.get(m.left_slot).cloned().unwrap_or_else(|| m.left.clone()),
-                    into: slot_ids.get(m.right_slot).cloned().unwrap_or_else(|| m.right.clone()),
+                    from: slot_ids
+                        .get(m.left_slot)
+                        .cloned()
+                        .unwrap_or_else(|| m.left.clone()),
+                    into: slot_ids
+                        .get(m.right_slot)
+                        .cloned()
+                        .unwrap_or_else(|| m.right.clone()),
                 });
             }
         }
@@ -260,10 +280,20 @@ impl CompiledHypothesis {
                         });
                     }
                     PartRef::Var(k) => ps.push((*chosen.get(*k)?).clone()),
+                    PartRef::VarPart(k, i) => match &chosen.get(*k)?.place {
+                        Place::Parts(sub) => ps.push(sub.get(*i)?.clone()),
+                        Place::Block(_) => return None,
+                    },
                 }
             }
             let id = hint.clone().unwrap_or_else(|| {
-                format!("{kind}({})", ps.iter().map(|p| p.id.as_str()).collect::<Vec<_>>().join(","))
+                format!(
+                    "{kind}({})",
+                    ps.iter()
+                        .map(|p| p.id.as_str())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                )
             });
             creates.push(CreatedFeature {
                 kind: kind.clone(),
@@ -392,7 +422,13 @@ impl CompiledLibrary {
             existing: tpl
                 .roles
                 .iter()
-                .map(|r| ExistingFeature::block(r.name.clone(), self.library.kinds[r.kind].def.name.clone(), r.offset))
+                .map(|r| {
+                    ExistingFeature::block(
+                        r.name.clone(),
+                        self.library.kinds[r.kind].def.name.clone(),
+                        r.offset,
+                    )
+                })
                 .collect(),
             n_state: tpl.n_params,
         }
@@ -475,7 +511,13 @@ impl CompiledLibrary {
     }
 }
 
-fn given_order(lib: &CompiledLibrary, g: HypRef, out: &mut Vec<HypRef>, seen: &mut BTreeSet<HypRef>, depth: usize) {
+fn given_order(
+    lib: &CompiledLibrary,
+    g: HypRef,
+    out: &mut Vec<HypRef>,
+    seen: &mut BTreeSet<HypRef>,
+    depth: usize,
+) {
     if depth > 64 || !seen.insert(g) {
         return;
     }
@@ -508,7 +550,13 @@ struct Stack<'a> {
 }
 
 impl<'a> Stack<'a> {
-    fn new(base: &'a [Instance], inst: Option<&'a Instance>, n: usize, lib: &CompiledLibrary, t: TemplateId) -> Stack<'a> {
+    fn new(
+        base: &'a [Instance],
+        inst: Option<&'a Instance>,
+        n: usize,
+        lib: &CompiledLibrary,
+        t: TemplateId,
+    ) -> Stack<'a> {
         let mut parts: Vec<&Instance> = base.iter().collect();
         if let Some(i) = inst {
             parts.push(i);
@@ -581,7 +629,13 @@ impl Residuals for Stack<'_> {
             let m = cc.n_residuals();
             let offs = [*off];
             if cc
-                .eval(x, &offs, &mut self.ws, &mut res[row..row + m], &mut jac[row * n..(row + m) * n])
+                .eval(
+                    x,
+                    &offs,
+                    &mut self.ws,
+                    &mut res[row..row + m],
+                    &mut jac[row * n..(row + m) * n],
+                )
                 .is_err()
             {
                 res[row..row + m].iter_mut().for_each(|r| *r = f64::NAN);
@@ -592,7 +646,12 @@ impl Residuals for Stack<'_> {
 }
 
 /// Compile each kind's normalisation (written over the feature `self`).
-fn compile_normalisations(lib: &Library) -> (Vec<Option<Arc<expr::CompiledConstraint>>>, Vec<CompileError>) {
+fn compile_normalisations(
+    lib: &Library,
+) -> (
+    Vec<Option<Arc<expr::CompiledConstraint>>>,
+    Vec<CompileError>,
+) {
     let mut out = Vec::new();
     let mut errs = Vec::new();
     for k in &lib.kinds {
@@ -601,12 +660,18 @@ fn compile_normalisations(lib: &Library) -> (Vec<Option<Arc<expr::CompiledConstr
             continue;
         };
         let mut scope = base_scope(lib);
-        scope.bind("self", Binding::Feature(FeatureBinding::primitive(k.def.name.clone(), 0)));
+        scope.bind(
+            "self",
+            Binding::Feature(FeatureBinding::primitive(k.def.name.clone(), 0)),
+        );
         match expr::compile(t, &scope) {
             Ok(cc) => out.push(Some(Arc::new(cc))),
             Err(es) => {
                 for e in es {
-                    let span = e.span().and_then(|s| t.sub_span(s.range())).or(t.span.clone());
+                    let span = e
+                        .span()
+                        .and_then(|s| t.sub_span(s.range()))
+                        .or(t.span.clone());
                     errs.push(CompileError::Expr {
                         context: format!("the normalisation of kind `{}`", k.def.name),
                         error: e,
@@ -697,7 +762,10 @@ fn compile_hypothesis(
             Ok(a) => asts.push(a),
             Err(e) => {
                 ok = false;
-                let span = e.span().and_then(|s| c.sub_span(s.range())).or(c.span.clone());
+                let span = e
+                    .span()
+                    .and_then(|s| c.sub_span(s.range()))
+                    .or(c.span.clone());
                 errs.push(CompileError::Expr {
                     context: ctxname.clone(),
                     error: e,
@@ -829,9 +897,19 @@ fn compile_hypothesis(
         let mut cok = true;
         for (p, (pname, pkind)) in c.parts.iter().zip(&kd.parts) {
             let (r, found_kind) = if let Some(ri) = tpl.role(p) {
-                (Some(PartRef::Role(ri)), lib.kinds[tpl.roles[ri].kind].def.name.clone())
+                (
+                    Some(PartRef::Role(ri)),
+                    lib.kinds[tpl.roles[ri].kind].def.name.clone(),
+                )
             } else if let Some(k) = existing.iter().position(|e| e.var == p.value) {
                 (Some(PartRef::Var(k)), existing[k].kind.clone())
+            } else if let Some((k, i, pk)) = p.value.split_once('.').and_then(|(v, part)| {
+                let k = existing.iter().position(|e| e.var == v)?;
+                let kd = lib.kinds.iter().find(|x| x.def.name == existing[k].kind)?;
+                let i = kd.def.part(part)?;
+                Some((k, i, kd.def.parts[i].1.clone()))
+            }) {
+                (Some(PartRef::VarPart(k, i)), pk)
             } else {
                 let cands: Vec<&str> = tpl
                     .roles
@@ -877,7 +955,11 @@ fn compile_hypothesis(
         variants,
         existing,
         named_roles,
-        assumptions: h.assumptions.iter().map(|&a| lib.assumptions[a].name.clone()).collect(),
+        assumptions: h
+            .assumptions
+            .iter()
+            .map(|&a| lib.assumptions[a].name.clone())
+            .collect(),
         given: h.given.iter().map(|(g, _)| *g).collect(),
         declared_params: h.declared_params.as_ref().map(|p| p.value),
         analysis: Vec::new(),
@@ -897,7 +979,13 @@ fn structural_rows(
     existing: &[ExistingVar],
 ) -> Vec<Option<Vec<usize>>> {
     // Layout: each slot gets its own block of the largest parameter count.
-    let width = lib.kinds.iter().map(|k| k.n_params()).max().unwrap_or(1).max(1);
+    let width = lib
+        .kinds
+        .iter()
+        .map(|k| k.n_params())
+        .max()
+        .unwrap_or(1)
+        .max(1);
     let _ = (tpl, existing);
     let n = n_slots * width;
     let offsets: Vec<usize> = (0..n_slots).map(|s| s * width).collect();
@@ -949,7 +1037,9 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
     errs.extend(nerrs);
     // Graph.
     let mut graph = DiGraph::new();
-    let nodes: Vec<NodeIndex> = (0..lib.templates.len()).map(|t| graph.add_node(t)).collect();
+    let nodes: Vec<NodeIndex> = (0..lib.templates.len())
+        .map(|t| graph.add_node(t))
+        .collect();
     for (i, tr) in lib.transitions.iter().enumerate() {
         graph.add_edge(nodes[tr.from], nodes[tr.to], i);
     }
@@ -992,7 +1082,10 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
     for (t, tpl) in lib.templates.iter().enumerate() {
         let mut v = Vec::new();
         for (i, h) in tpl.hypotheses.iter().enumerate() {
-            let r = HypRef { template: t, index: i };
+            let r = HypRef {
+                template: t,
+                index: i,
+            };
             match compile_hypothesis(&lib, t, h, Owner::Template(r), &mut errs) {
                 Some(c) => v.push(c),
                 None => v.push(placeholder(h, t, Owner::Template(r))),
@@ -1037,7 +1130,10 @@ fn dedup_errors(errs: &mut Vec<CompileError>, from: usize) {
         let keep = if i < from {
             true
         } else {
-            let key = (format!("{}{}", e.code(), e), e.span().map(|s| (s.start, s.end)));
+            let key = (
+                format!("{}{}", e.code(), e),
+                e.span().map(|s| (s.start, s.end)),
+            );
             seen.insert(key)
         };
         i += 1;
@@ -1070,7 +1166,10 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
     let mut owners: Vec<Owner> = Vec::new();
     for (t, hs) in cl.hypotheses.iter().enumerate() {
         for i in 0..hs.len() {
-            owners.push(Owner::Template(HypRef { template: t, index: i }));
+            owners.push(Owner::Template(HypRef {
+                template: t,
+                index: i,
+            }));
         }
     }
     for (i, tr) in cl.transitions.iter().enumerate() {
@@ -1165,7 +1264,9 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
             });
         } else {
             let feas: Vec<&InstanceAnalysis> = an.iter().filter(|a| a.feasible).collect();
-            if feas.iter().any(|a| a.rows > 0 && a.rank == a.base_rank) && feas.iter().all(|a| a.rows == 0 || a.rank == a.base_rank) {
+            if feas.iter().any(|a| a.rows > 0 && a.rank == a.base_rank)
+                && feas.iter().all(|a| a.rows == 0 || a.rank == a.base_rank)
+            {
                 errs.push(CompileError::NoReduction {
                     hypothesis: h.name.clone(),
                     span: h.span.clone(),
@@ -1220,9 +1321,11 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
 }
 
 fn join(s: &BTreeSet<usize>) -> String {
-    s.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+    s.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
-
 
 fn get(cl: &CompiledLibrary, o: Owner) -> &CompiledHypothesis {
     match o {
@@ -1246,11 +1349,18 @@ fn src_hyp(cl: &CompiledLibrary, o: Owner) -> &Hypothesis {
 }
 
 fn declared_span(cl: &CompiledLibrary, o: Owner) -> Loc {
-    src_hyp(cl, o).declared_params.as_ref().and_then(|p| p.span.clone())
+    src_hyp(cl, o)
+        .declared_params
+        .as_ref()
+        .and_then(|p| p.span.clone())
 }
 
 fn given_locs(cl: &CompiledLibrary, o: Owner) -> Vec<Loc> {
-    src_hyp(cl, o).given.iter().map(|(_, l)| l.clone()).collect()
+    src_hyp(cl, o)
+        .given
+        .iter()
+        .map(|(_, l)| l.clone())
+        .collect()
 }
 
 fn given_span(cl: &CompiledLibrary, o: Owner, g: HypRef) -> Loc {
@@ -1297,7 +1407,10 @@ fn redundancy(cl: &CompiledLibrary, owners: &[Owner], errs: &mut Vec<CompileErro
 }
 
 /// Full constraint set (base + instance) of every feasible instance, with a point.
-fn full_sets(cl: &CompiledLibrary, h: &CompiledHypothesis) -> Option<(Context, Vec<Instance>, Vec<Instance>)> {
+fn full_sets(
+    cl: &CompiledLibrary,
+    h: &CompiledHypothesis,
+) -> Option<(Context, Vec<Instance>, Vec<Instance>)> {
     let mut e = Vec::new();
     let (ctx, base) = cl.context_for(h.template, &h.given, &mut e, &[]);
     if !e.is_empty() {
@@ -1308,7 +1421,8 @@ fn full_sets(cl: &CompiledLibrary, h: &CompiledHypothesis) -> Option<(Context, V
 }
 
 fn same_manifolds(cl: &CompiledLibrary, a: &CompiledHypothesis, b: &CompiledHypothesis) -> bool {
-    let (Some((ctx, base_a, ia)), Some((_, base_b, ib))) = (full_sets(cl, a), full_sets(cl, b)) else {
+    let (Some((ctx, base_a, ia)), Some((_, base_b, ib))) = (full_sets(cl, a), full_sets(cl, b))
+    else {
         return false;
     };
     if ia.is_empty() || ib.is_empty() {
@@ -1391,13 +1505,19 @@ pub fn check_source(source: SourceFile, opts: &LoadOptions) -> CheckReport {
 }
 
 /// Load and compile a library file; any error (as diagnostics) makes it fail.
-pub fn load_library(path: &std::path::Path, opts: &LoadOptions) -> Result<CompiledLibrary, LoadFailure> {
+pub fn load_library(
+    path: &std::path::Path,
+    opts: &LoadOptions,
+) -> Result<CompiledLibrary, LoadFailure> {
     let src = library::read_source(path, opts).map_err(LoadFailure::Unreadable)?;
     load_library_source(src, opts)
 }
 
 /// Compile a library from a source text (e.g. one embedded in the binary).
-pub fn load_library_source(src: SourceFile, opts: &LoadOptions) -> Result<CompiledLibrary, LoadFailure> {
+pub fn load_library_source(
+    src: SourceFile,
+    opts: &LoadOptions,
+) -> Result<CompiledLibrary, LoadFailure> {
     let rep = check_source(src, opts);
     match rep.compiled {
         Some(c) => Ok(c),
@@ -1438,12 +1558,22 @@ pub fn graph_text(cl: &CompiledLibrary) -> String {
                 format!(
                     "{}({})",
                     c.ec.name(),
-                    c.roles.iter().map(|&r| tpl.roles[r].name.as_str()).collect::<Vec<_>>().join(", ")
+                    c.roles
+                        .iter()
+                        .map(|&r| tpl.roles[r].name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 )
             })
             .collect();
         let free = if Some(t) == lib.free { " [free]" } else { "" };
-        let _ = writeln!(s, "template {}{free}: {} primitive parameters; contacts [{}]", tpl.name, tpl.n_params, contacts.join(", "));
+        let _ = writeln!(
+            s,
+            "template {}{free}: {} primitive parameters; contacts [{}]",
+            tpl.name,
+            tpl.n_params,
+            contacts.join(", ")
+        );
         for h in &cl.hypotheses[t] {
             let _ = writeln!(s, "  hypothesis {} -> {}", h.name, params_text(h));
         }
@@ -1459,11 +1589,20 @@ pub fn graph_text(cl: &CompiledLibrary) -> String {
 }
 
 fn params_text(h: &CompiledHypothesis) -> String {
-    let counts: BTreeSet<usize> = h.analysis.iter().filter(|a| a.feasible).map(|a| a.params).collect();
+    let counts: BTreeSet<usize> = h
+        .analysis
+        .iter()
+        .filter(|a| a.feasible)
+        .map(|a| a.params)
+        .collect();
     if counts.is_empty() {
         "? parameters".into()
     } else {
-        format!("{} parameters ({} instances)", join(&counts), h.analysis.len())
+        format!(
+            "{} parameters ({} instances)",
+            join(&counts),
+            h.analysis.len()
+        )
     }
 }
 
@@ -1474,14 +1613,26 @@ fn edge_label(lib: &Library, tr: &library::Transition) -> String {
         TransitionKind::Gain => {
             let c = tr.new_contact.and_then(|c| to.contacts.get(c));
             let what = c
-                .map(|c| c.roles.iter().map(|&r| to.roles[r].name.as_str()).collect::<Vec<_>>().join("/"))
+                .map(|c| {
+                    c.roles
+                        .iter()
+                        .map(|&r| to.roles[r].name.as_str())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                })
                 .unwrap_or_default();
             format!("gain {} -> {} (new {what})", from.name, to.name)
         }
         TransitionKind::Loss => {
             let c = tr.lost_contact.and_then(|c| from.contacts.get(c));
             let what = c
-                .map(|c| c.roles.iter().map(|&r| from.roles[r].name.as_str()).collect::<Vec<_>>().join("/"))
+                .map(|c| {
+                    c.roles
+                        .iter()
+                        .map(|&r| from.roles[r].name.as_str())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                })
                 .unwrap_or_default();
             format!("loss {} -> {} (lost {what})", from.name, to.name)
         }
@@ -1497,8 +1648,15 @@ pub fn graph_dot(cl: &CompiledLibrary) -> String {
     let _ = writeln!(s, "digraph \"{}\" {{", esc(&lib.name));
     let _ = writeln!(s, "  rankdir=LR;");
     for (t, tpl) in lib.templates.iter().enumerate() {
-        let shape = if Some(t) == lib.free { "doublecircle" } else { "box" };
-        let hyps: Vec<String> = cl.hypotheses[t].iter().map(|h| format!("{} ({})", h.name, params_text(h))).collect();
+        let shape = if Some(t) == lib.free {
+            "doublecircle"
+        } else {
+            "box"
+        };
+        let hyps: Vec<String> = cl.hypotheses[t]
+            .iter()
+            .map(|h| format!("{} ({})", h.name, params_text(h)))
+            .collect();
         let mut label = format!("{}\\n{} params", esc(&tpl.name), tpl.n_params);
         for h in hyps {
             label.push_str("\\n");
@@ -1515,7 +1673,11 @@ pub fn graph_dot(cl: &CompiledLibrary) -> String {
         };
         let names: Vec<String> = ct.propose.iter().map(|h| h.name.clone()).collect();
         let label = format!("{}\\n{}", esc(&edge_label(lib, tr)), esc(&names.join(", ")));
-        let _ = writeln!(s, "  t{} -> t{} [style={style}, label=\"{label}\", id=\"tr{i}\"];", tr.from, tr.to);
+        let _ = writeln!(
+            s,
+            "  t{} -> t{} [style={style}, label=\"{label}\", id=\"tr{i}\"];",
+            tr.from, tr.to
+        );
     }
     let _ = writeln!(s, "}}");
     s

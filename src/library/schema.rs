@@ -12,7 +12,7 @@ pub type Text = Spanned<String>;
 
 /// The whole file.
 #[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename = "Library")]
 pub struct LibraryFile {
     /// Library name (reported in model files).
     pub name: Text,
