@@ -112,10 +112,12 @@ pub enum CompileError {
         span: Loc,
     },
     /// Rows that are linearly dependent on the others (warning).
-    #[error("hypothesis `{hypothesis}` has {redundant} linearly dependent constraint row(s) ({rows} rows, rank {rank})")]
+    #[error("hypothesis `{hypothesis}`{instance} has {redundant} linearly dependent constraint row(s) ({rows} rows, rank {rank})")]
     DependentRows {
         /// The hypothesis.
         hypothesis: String,
+        /// " (instance `...`)" or "".
+        instance: String,
         /// Row count.
         rows: usize,
         /// Added rank.

@@ -1273,7 +1273,12 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
                 });
             } else if let Some(a) = feas.iter().find(|a| a.rows > a.rank - a.base_rank) {
                 errs.push(CompileError::DependentRows {
-                    hypothesis: format!("{}` (instance `{}", h.name, a.name),
+                    hypothesis: h.name.clone(),
+                    instance: if a.name == h.name {
+                        String::new()
+                    } else {
+                        format!(" (instance `{}`)", a.name)
+                    },
                     rows: a.rows,
                     rank: a.rank - a.base_rank,
                     redundant: a.rows - (a.rank - a.base_rank),
