@@ -655,7 +655,7 @@ fn compile_normalisations(
     let mut out = Vec::new();
     let mut errs = Vec::new();
     for k in &lib.kinds {
-        let Some(t) = &k.normalisation else {
+        let Some(t) = k.normalisation.as_ref().filter(|_| !k.broken) else {
             out.push(None);
             continue;
         };
@@ -1025,6 +1025,9 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
     // Kinds: derived member definitions.
     let scope = base_scope(&lib);
     for k in &lib.kinds {
+        if k.broken {
+            continue;
+        }
         for (member, e) in expr::check_kind(&k.def, &scope) {
             errs.push(CompileError::Expr {
                 context: format!("member `{member}` of kind `{}`", k.def.name),
@@ -1043,7 +1046,7 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
     for (i, tr) in lib.transitions.iter().enumerate() {
         graph.add_edge(nodes[tr.from], nodes[tr.to], i);
     }
-    if let Some(free) = lib.free {
+    if let Some(free) = lib.free.filter(|_| lib.graph_complete) {
         let mut reach = vec![false; lib.templates.len()];
         let mut stack = vec![free];
         reach[free] = true;
@@ -1070,7 +1073,7 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
             .transitions
             .iter()
             .any(|x| x.from == t && x.to != t && x.kind != TransitionKind::FalseAlarm);
-        if !out && lib.templates.len() > 1 {
+        if !out && lib.templates.len() > 1 && lib.graph_complete {
             errs.push(CompileError::NoWayOut {
                 template: tpl.name.clone(),
                 span: tpl.span.clone(),
@@ -1086,6 +1089,10 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
                 template: t,
                 index: i,
             };
+            if tpl.broken || h.broken {
+                v.push(placeholder(h, t, Owner::Template(r)));
+                continue;
+            }
             match compile_hypothesis(&lib, t, h, Owner::Template(r), &mut errs) {
                 Some(c) => v.push(c),
                 None => v.push(placeholder(h, t, Owner::Template(r))),
@@ -1098,6 +1105,10 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
         let mut v = Vec::new();
         let n_before = errs.len();
         for (k, h) in tr.propose.iter().enumerate() {
+            if h.broken {
+                v.push(placeholder(h, tr.to, Owner::Transition(i, k)));
+                continue;
+            }
             match compile_hypothesis(&lib, tr.to, h, Owner::Transition(i, k), &mut errs) {
                 Some(c) => v.push(c),
                 None => v.push(placeholder(h, tr.to, Owner::Transition(i, k))),

@@ -201,6 +201,8 @@ pub struct Kind {
     pub normalisation: Option<Text>,
     /// The name in the file.
     pub span: Loc,
+    /// The declaration had errors (dependent checks are skipped).
+    pub broken: bool,
 }
 
 impl Kind {
@@ -225,6 +227,8 @@ pub struct ContactType {
     pub block_len: usize,
     /// The name in the file.
     pub span: Loc,
+    /// The declaration had errors (dependent checks are skipped).
+    pub broken: bool,
 }
 
 /// A named assumption.
@@ -283,6 +287,8 @@ pub struct Template {
     pub n_params: usize,
     /// The name in the file.
     pub span: Loc,
+    /// Its contacts had errors (dependent checks are skipped).
+    pub broken: bool,
 }
 
 impl Template {
@@ -358,6 +364,8 @@ pub struct Hypothesis {
     pub assumptions: Vec<usize>,
     /// The name in the file.
     pub span: Loc,
+    /// Its quantifiers, `given` or parts had errors (it is not compiled).
+    pub broken: bool,
 }
 
 /// A transition edge.
@@ -477,6 +485,8 @@ pub struct Library {
     pub priors: Priors,
     /// Statistical settings.
     pub stats: Stats,
+    /// Every template and transition resolved (graph checks are meaningful).
+    pub graph_complete: bool,
 }
 
 impl Library {
@@ -500,6 +510,7 @@ impl Library {
 struct Resolver<'a> {
     file: &'a LibraryFile,
     src: &'a SourceFile,
+    incomplete: bool,
     errs: Vec<LibraryError>,
 }
 
@@ -548,6 +559,7 @@ pub fn resolve(file: &LibraryFile, src: &SourceFile) -> (Library, Vec<LibraryErr
     let mut r = Resolver {
         file,
         src,
+        incomplete: false,
         errs: Vec::new(),
     };
     let kinds = resolve_kinds(&mut r);
@@ -598,7 +610,7 @@ pub fn resolve(file: &LibraryFile, src: &SourceFile) -> (Library, Vec<LibraryErr
             .collect();
         templates[ti].hypotheses = hyps;
     }
-    check_given_cycles(&mut r, &templates);
+    check_given_cycles(&mut r, &mut templates);
     // Free template.
     let free_name = file
         .free
@@ -631,7 +643,16 @@ pub fn resolve(file: &LibraryFile, src: &SourceFile) -> (Library, Vec<LibraryErr
             None
         }
     };
+    let n_before_tr = r.errs.len();
     let transitions = resolve_transitions(&mut r, &templates, &kinds, &assumptions);
+    let graph_complete = !r.incomplete
+        && r.errs.len() == n_before_tr
+        && !templates.iter().any(|t| t.broken)
+        && templates.len() == file.templates.len()
+        && templates
+            .iter()
+            .enumerate()
+            .all(|(i, t)| templates[..i].iter().all(|u| u.name != t.name));
     let priors = resolve_priors(&mut r);
     let stats = resolve_stats(&mut r);
     let lib = Library {
@@ -650,6 +671,7 @@ pub fn resolve(file: &LibraryFile, src: &SourceFile) -> (Library, Vec<LibraryErr
         transitions,
         priors,
         stats,
+        graph_complete,
     };
     (lib, r.errs)
 }
@@ -660,6 +682,7 @@ fn resolve_kinds(r: &mut Resolver) -> Vec<Kind> {
     let names: Vec<&str> = file.features.iter().map(|k| k.name.as_str()).collect();
     let mut out = Vec::new();
     for k in &file.features {
+        let n_errs = r.errs.len();
         let frame = match Frame::from_name(&k.frame) {
             Some(Frame::Free) | None => {
                 r.errs.push(LibraryError::BadFrame {
@@ -775,6 +798,7 @@ fn resolve_kinds(r: &mut Resolver) -> Vec<Kind> {
             plural,
             normalisation: k.normalisation.clone(),
             span: sp(&k.name),
+            broken: r.errs.len() > n_errs,
         });
     }
     out
@@ -840,11 +864,16 @@ fn resolve_contact_types(r: &mut Resolver, kinds: &[Kind]) -> Vec<ContactType> {
                 });
             }
         }
+        let broken = !ok
+            || r.errs.iter().any(
+                |e| matches!(e, LibraryError::ContactBlock { span, .. } if *span == sp(&c.name)),
+            );
         out.push(ContactType {
             ec,
             roles,
             block_len,
             span: sp(&c.name),
+            broken,
         });
     }
     out
@@ -868,12 +897,18 @@ fn resolve_template_shape(
         });
     }
     let ct_names: Vec<&str> = cts.iter().map(|c| c.ec.name()).collect();
+    let n_errs = r.errs.len();
+    let mut silent_broken = false;
     for c in t.contacts.iter().take(MAX_CONTACTS) {
         let Some(ti) = cts.iter().position(|x| x.ec.name() == c.ty.as_str()) else {
             r.unknown("contact type", &c.ty, ct_names.iter().copied());
             continue;
         };
         let ct = &cts[ti];
+        if ct.broken {
+            silent_broken = true;
+            continue;
+        }
         if c.features.len() != ct.roles.len() {
             r.errs.push(LibraryError::ContactArity {
                 ty: c.ty.value.clone(),
@@ -942,6 +977,7 @@ fn resolve_template_shape(
         hypotheses: Vec::new(),
         n_params: offset,
         span: sp(&t.name),
+        broken: silent_broken || r.errs.len() > n_errs,
     }
 }
 
@@ -996,6 +1032,7 @@ fn resolve_hypothesis(
     kinds: &[Kind],
     assumptions: &[Assumption],
 ) -> Hypothesis {
+    let n_errs = r.errs.len();
     // given
     let mut given = Vec::new();
     for g in &h.given {
@@ -1180,10 +1217,12 @@ fn resolve_hypothesis(
         declared_params: h.params.clone(),
         assumptions: aidx,
         span: sp(&h.name),
+        broken: r.errs.len() > n_errs,
     }
 }
 
-fn check_given_cycles(r: &mut Resolver, templates: &[Template]) {
+fn check_given_cycles(r: &mut Resolver, templates: &mut [Template]) {
+    let mut cyclic = Vec::new();
     // DFS over given references; report each hypothesis that reaches itself once.
     let all: Vec<HypRef> = templates
         .iter()
@@ -1214,6 +1253,7 @@ fn check_given_cycles(r: &mut Resolver, templates: &[Template]) {
             }
         }
         if let Some(loc) = hit {
+            cyclic.push(start);
             r.errs.push(LibraryError::GivenCycle {
                 name: templates[start.template].hypotheses[start.index]
                     .name
@@ -1221,6 +1261,9 @@ fn check_given_cycles(r: &mut Resolver, templates: &[Template]) {
                 span: loc,
             });
         }
+    }
+    for h in cyclic {
+        templates[h.template].hypotheses[h.index].broken = true;
     }
 }
 
@@ -1308,6 +1351,10 @@ fn resolve_transitions(
         for from in froms {
             let to = to.unwrap_or(from);
             let (fs, ts) = (&templates[from], &templates[to]);
+            if fs.broken || ts.broken {
+                r.incomplete = true;
+                continue;
+            }
             let (fnn, tn) = (fs.contacts.len(), ts.contacts.len());
             let arity_err = |expected: &'static str| LibraryError::TransitionArity {
                 kind: label,
