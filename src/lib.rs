@@ -39,6 +39,7 @@
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
 
+pub mod cli;
 pub mod compile;
 pub mod diag;
 pub mod engine;

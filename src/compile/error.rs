@@ -112,10 +112,12 @@ pub enum CompileError {
         span: Loc,
     },
     /// Rows that are linearly dependent on the others (warning).
-    #[error("hypothesis `{hypothesis}` has {redundant} linearly dependent constraint row(s) ({rows} rows, rank {rank})")]
+    #[error("hypothesis `{hypothesis}`{instance} has {redundant} linearly dependent constraint row(s) ({rows} rows, rank {rank})")]
     DependentRows {
         /// The hypothesis.
         hypothesis: String,
+        /// " (instance `...`)" or "".
+        instance: String,
         /// Row count.
         rows: usize,
         /// Added rank.
@@ -136,7 +138,9 @@ pub enum CompileError {
         span: Loc,
     },
     /// A given hypothesis that uses a role the current template lacks.
-    #[error("given hypothesis `{given}` uses role `{role}`, which template `{template}` does not have")]
+    #[error(
+        "given hypothesis `{given}` uses role `{role}`, which template `{template}` does not have"
+    )]
     GivenRole {
         /// The given hypothesis.
         given: String,
@@ -329,13 +333,16 @@ fn expr_label(e: &ExprError) -> &'static str {
 fn expr_help(e: &ExprError) -> Option<String> {
     match e {
         ExprError::UnknownIdent {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         }
         | ExprError::UnknownMember {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         }
         | ExprError::UnknownFunction {
-            suggestion: Some(s), ..
+            suggestion: Some(s),
+            ..
         } => Some(format!("did you mean `{s}`?")),
         _ => None,
     }
