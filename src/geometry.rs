@@ -85,8 +85,22 @@ pub fn exp_so3(theta: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// Rotation vector `θ` with `exp([θ]×) = r`.
+///
+/// Goes through the quaternion, so a rotation by π (where `Rotation3::scaled_axis`
+/// returns zero) gets its axis back.
 pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
-    Rotation3::from_matrix_unchecked(*r).scaled_axis()
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let q = if q.w < 0.0 {
+        UnitQuaternion::new_unchecked(-q.into_inner())
+    } else {
+        q
+    };
+    let v = q.imag();
+    let s = v.norm();
+    if s < 1e-300 {
+        return Vector3::zeros();
+    }
+    v * (2.0 * s.atan2(q.w) / s)
 }
 
 /// A plane `n · x = d`, in the frame its owner lives in.

@@ -22,10 +22,12 @@
 
 pub mod report;
 
-use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
 use crate::compile::{CompiledHypothesis, CompiledLibrary};
+use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
 use crate::filter::consistency::{Snis, TransientDetector};
-use crate::filter::iekf::{project, unlift, CfLift, Information, Normalisation, Projection, ProjectionConfig};
+use crate::filter::iekf::{
+    project, unlift, CfLift, Information, Normalisation, Projection, ProjectionConfig,
+};
 use crate::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
@@ -62,6 +64,8 @@ pub struct EngineConfig {
     pub reevaluate_every: usize,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
+    /// Coulomb friction coefficient modelled as wrench noise at each contact.
+    pub friction: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
 }
@@ -80,6 +84,7 @@ impl Default for EngineConfig {
             decision_window: 20,
             reevaluate_every: 100,
             min_contact_force: 1.0,
+            friction: 0.2,
             projection: ProjectionConfig::default(),
         }
     }
@@ -107,7 +112,8 @@ impl EngineConfig {
     }
 
     fn filter_noise(&self) -> NoiseModel {
-        self.sensor_noise.inflated(self.pose_factor, self.wrench_factor)
+        self.sensor_noise
+            .inflated(self.pose_factor, self.wrench_factor)
     }
 }
 
@@ -215,7 +221,11 @@ struct Engine<'a> {
 }
 
 fn kinds_of(lib: &CompiledLibrary, t: TemplateId) -> Vec<EcKind> {
-    lib.library.templates[t].contacts.iter().map(|c| c.ec).collect()
+    lib.library.templates[t]
+        .contacts
+        .iter()
+        .map(|c| c.ec)
+        .collect()
 }
 
 fn check_layout(lib: &CompiledLibrary) -> Result<(), EngineError> {
@@ -258,7 +268,11 @@ impl<'a> Engine<'a> {
     }
 
     fn fresh_id(&mut self, kind: &str) -> String {
-        let prefix: String = kind.chars().next().map(|c| c.to_string()).unwrap_or_default();
+        let prefix: String = kind
+            .chars()
+            .next()
+            .map(|c| c.to_string())
+            .unwrap_or_default();
         let c = self.counters.entry(prefix.clone()).or_insert(0);
         *c += 1;
         format!("{prefix}{c}")
@@ -334,12 +348,18 @@ impl<'a> Engine<'a> {
     fn instance(&self, cf: &Cf, sel: &Selected) -> Option<Instance> {
         let h = self.hyp(sel.source);
         let ctx = self.context(cf, &sel.roles);
-        h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance)
+        h.instantiate(&ctx)
+            .into_iter()
+            .find(|i| i.name == sel.instance)
     }
 
     /// Constraint instances in force (base, primitive and, optionally, the reduction).
     fn in_force(&self, cf: &Cf, with_reduction: bool) -> Vec<Instance> {
-        let mut v: Vec<Instance> = cf.base.iter().filter_map(|s| self.instance(cf, s)).collect();
+        let mut v: Vec<Instance> = cf
+            .base
+            .iter()
+            .filter_map(|s| self.instance(cf, s))
+            .collect();
         if let Some((s, _)) = &cf.primitive {
             if let Some(i) = self.instance(cf, s) {
                 v.push(i);
@@ -355,7 +375,12 @@ impl<'a> Engine<'a> {
         v
     }
 
-    fn evaluate(&self, cf: &Cf, info: &Information, cons: &[&Instance]) -> Result<Projection, FilterError> {
+    fn evaluate(
+        &self,
+        cf: &Cf,
+        info: &Information,
+        cons: &[&Instance],
+    ) -> Result<Projection, FilterError> {
         let kinds = kinds_of(self.lib, cf.template);
         let lift = CfLift::new(&kinds);
         let norm = Normalisation::new(&kinds);
@@ -373,7 +398,11 @@ impl<'a> Engine<'a> {
             _ => {
                 let second = project(info, &lift, &norm, &refs, &alt, &self.cfg.projection);
                 match (first, second) {
-                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence { b } else { a }),
+                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence {
+                        b
+                    } else {
+                        a
+                    }),
                     (Ok(a), Err(_)) => Ok(a),
                     (Err(_), Ok(b)) => Ok(b),
                     (Err(e), Err(_)) => Err(e),
@@ -413,7 +442,10 @@ impl<'a> Engine<'a> {
                 evidence.insert(name.clone(), p.log_evidence);
                 if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                     let sel = Selected {
-                        source: HypSource::Template(HypRef { template: t, index: i }),
+                        source: HypSource::Template(HypRef {
+                            template: t,
+                            index: i,
+                        }),
                         instance: inst.name.clone(),
                         roles: identity.clone(),
                     };
@@ -425,7 +457,11 @@ impl<'a> Engine<'a> {
             let old = cf.reduction.as_ref().map(|r| r.1.clone());
             let new = choice.as_ref().map(|r| r.1.clone());
             if old != new {
-                let what = if cf.evidence.is_empty() { "reduction" } else { "switch" };
+                let what = if cf.evidence.is_empty() {
+                    "reduction"
+                } else {
+                    "switch"
+                };
                 self.decisions.push(DecisionReport {
                     sample: at,
                     what: what.into(),
@@ -490,7 +526,9 @@ impl<'a> Engine<'a> {
                     offset: p.x[o + 3],
                     covariance: cov,
                 };
-                if self.lib.library.kinds[tpl.roles[r].kind].side == crate::library::Side::Environment {
+                if self.lib.library.kinds[tpl.roles[r].kind].side
+                    == crate::library::Side::Environment
+                {
                     self.model_faces.insert(id.clone(), f.clone());
                     set.environment_faces.push(f);
                 }
@@ -609,9 +647,12 @@ pub fn run(
         return Err(EngineError::Empty);
     }
     check_layout(lib)?;
-    let free = lib.library.free.ok_or_else(|| EngineError::NoFreeTemplate {
-        library: lib.library.name.clone(),
-    })?;
+    let free = lib
+        .library
+        .free
+        .ok_or_else(|| EngineError::NoFreeTemplate {
+            library: lib.library.name.clone(),
+        })?;
     let mut eng = Engine {
         lib,
         cfg: *cfg,
@@ -622,7 +663,8 @@ pub fn run(
         model_created: Vec::new(),
     };
     let noise = cfg.filter_noise();
-    let ncfg = NmskfConfig::new(noise);
+    let mut ncfg = NmskfConfig::new(noise);
+    ncfg.friction = cfg.friction;
     let mut cf = Cf {
         template: free,
         keys: vec![],
@@ -638,11 +680,13 @@ pub fn run(
     };
     let m = cfg.snis_window.max(1);
     let mut snis = Snis::new(m, cfg.snis_alpha);
-    let mut transient = TransientDetector::new(cfg.transient_window, &noise.wrench, cfg.transient_boundary)
-        .ok_or(FilterError::NotPositiveDefinite {
-            what: "wrench noise covariance",
-            dim: 6,
-        })?;
+    let mut transient =
+        TransientDetector::new(cfg.transient_window, &noise.wrench, cfg.transient_boundary).ok_or(
+            FilterError::NotPositiveDefinite {
+                what: "wrench noise covariance",
+                dim: 6,
+            },
+        )?;
     let mut records: Vec<CfRecord> = Vec::new();
     let mut labels: Vec<Label> = Vec::with_capacity(samples.len());
     let mut trace: Vec<TraceRow> = Vec::with_capacity(samples.len());
@@ -770,7 +814,9 @@ pub fn run(
         });
         if sv.fired {
             // Undo the last m updates (III-C).
-            let (k0, snap) = ring.pop_front().expect("ring holds m snapshots when SNIS fires");
+            let (k0, snap) = ring
+                .pop_front()
+                .expect("ring holds m snapshots when SNIS fires");
             for kk in k0..=k {
                 if labels[kk] != Label::Transient {
                     labels[kk] = Label::Cf(usize::MAX);
@@ -924,7 +970,11 @@ fn build_segments(labels: &[Label], records: &[CfRecord]) -> Vec<SegmentReport> 
         };
         // Merge with the previous segment when it is the same CF record.
         if let Some(last) = out.last_mut() {
-            if last.kind == seg.kind && last.formation == seg.formation && last.end + 1 == seg.start && labels[last.start] == labels[start] {
+            if last.kind == seg.kind
+                && last.formation == seg.formation
+                && last.end + 1 == seg.start
+                && labels[last.start] == labels[start]
+            {
                 last.end = seg.end;
                 start = k;
                 continue;
@@ -959,7 +1009,8 @@ fn decide(
     });
     for tid in lib.transitions_from(from) {
         let tr = &lib.transitions[tid].transition;
-        if tr.kind == TransitionKind::FalseAlarm || tr.to == from && tr.kind != TransitionKind::Gain {
+        if tr.kind == TransitionKind::FalseAlarm || tr.to == from && tr.kind != TransitionKind::Gain
+        {
             continue;
         }
         let Some(cf) = transform(eng, snap, tid, buf, samples, det)? else {
@@ -993,6 +1044,26 @@ fn decide(
             }
         }
     }
+    // Unilateral contacts (eqs. 5–7): every φ_i must keep its sign (positive with
+    // normals into free space) over the window; a candidate that needs a pulling
+    // contact is inconsistent.
+    for c in cands.iter_mut() {
+        let k = c.cf.nmskf.n_contacts();
+        for i in 0..k {
+            let vals: Vec<f64> = c
+                .infos
+                .iter()
+                .filter_map(|inf| inf.phi.get(i).copied())
+                .collect();
+            if vals.is_empty() {
+                continue;
+            }
+            let negative = vals.iter().filter(|v| **v < 0.0).count();
+            if negative * 4 > vals.len() {
+                c.stat = f64::INFINITY;
+            }
+        }
+    }
     let alpha = eng.cfg.snis_alpha;
     let consistent: Vec<usize> = (0..cands.len())
         .filter(|&i| cands[i].stat.is_finite() && p_value(cands[i].stat, cands[i].dof) > alpha)
@@ -1001,8 +1072,11 @@ fn decide(
         // None is consistent: the least inconsistent (standardised χ² excess).
         (0..cands.len())
             .min_by(|&a, &b| {
-                let z = |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
-                z(&cands[a]).partial_cmp(&z(&cands[b])).unwrap_or(std::cmp::Ordering::Equal)
+                let z =
+                    |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
+                z(&cands[a])
+                    .partial_cmp(&z(&cands[b]))
+                    .unwrap_or(std::cmp::Ordering::Equal)
             })
             .unwrap_or(0)
     } else {
@@ -1097,7 +1171,11 @@ fn transform(
     let base: Vec<Selected> = selected
         .into_iter()
         .filter_map(|s| {
-            let roles: Option<Vec<usize>> = s.roles.iter().map(|&r| role_map.get(r).copied().flatten()).collect();
+            let roles: Option<Vec<usize>> = s
+                .roles
+                .iter()
+                .map(|&r| role_map.get(r).copied().flatten())
+                .collect();
             roles.map(|roles| Selected { roles, ..s })
         })
         .collect();
@@ -1165,7 +1243,9 @@ fn new_contact_prior(
     for &ks in buf.iter().take(8) {
         let s = &samples[ks];
         let r = snap.nmskf.residual_wrench(s);
-        if let Some(x) = crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force) {
+        if let Some(x) =
+            crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force)
+        {
             p += Vector3::new(x[0], x[1], x[2]);
             n += Vector3::new(x[3], x[4], x[5]);
             cnt += 1.0;
@@ -1191,10 +1271,15 @@ fn new_contact_prior(
 }
 
 /// Step 4: the hypotheses proposed after a transition (Table I, TR_i).
-fn select_primitive(eng: &mut Engine, cf: &mut Cf, tid: TransitionId, det: usize) -> Result<(), EngineError> {
+fn select_primitive(
+    eng: &mut Engine,
+    cf: &mut Cf,
+    tid: TransitionId,
+    det: usize,
+) -> Result<(), EngineError> {
     let lib = eng.lib;
     let props = &lib.transitions[tid].propose;
-    if props.is_empty() {
+    if props.is_empty() || cf.nmskf.n_contacts() == 0 {
         return Ok(());
     }
     let post = cf.nmskf.posterior();
@@ -1234,7 +1319,10 @@ fn select_primitive(eng: &mut Engine, cf: &mut Cf, tid: TransitionId, det: usize
         eng.decisions.push(DecisionReport {
             sample: det,
             what: "primitive".into(),
-            detail: format!("{}: {}", lib.library.templates[cf.template].name, sel.instance),
+            detail: format!(
+                "{}: {}",
+                lib.library.templates[cf.template].name, sel.instance
+            ),
         });
         let name = sel.instance.clone();
         cf.primitive = Some((sel, name));

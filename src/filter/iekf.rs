@@ -484,6 +484,17 @@ pub fn project(
     cfg: &ProjectionConfig,
 ) -> Result<Projection, FilterError> {
     let nx = lift.n_x();
+    if nx == 0 {
+        return Ok(Projection {
+            x: DVector::zeros(0),
+            cov: DMatrix::zeros(0, 0),
+            log_evidence: info.log_evidence,
+            iterations: 0,
+            converged: true,
+            n_params: 0,
+            dof: 0,
+        });
+    }
     if x_init.len() != nx || info.prior_x.len() != nx {
         return Err(FilterError::Dimension {
             what: "IEKF state",

@@ -41,6 +41,10 @@ pub struct NmskfConfig {
     pub floor_std: f64,
     /// Relative singular-value tolerance for the rank of the wrench base.
     pub rank_tol: f64,
+    /// Coulomb friction coefficient used as noise: at each contact a tangential
+    /// force of standard deviation `friction · |φ̂_i|` per tangent direction acts at
+    /// the contact point (V-A: ≈ 5 N at 28 N). Zero disables it.
+    pub friction: f64,
 }
 
 impl NmskfConfig {
@@ -50,6 +54,7 @@ impl NmskfConfig {
             noise,
             floor_std: 1e-7,
             rank_tol: 1e-6,
+            friction: 0.0,
         }
     }
 }
@@ -387,7 +392,8 @@ impl Nmskf {
         // estimate, and the noise Jacobian D over z = [δt; δθ; δw].
         let mut h = DMatrix::zeros(m, n);
         let mut e0 = DVector::zeros(m);
-        let mut d = DMatrix::zeros(m, 12);
+        let nz = 12 + 2 * k;
+        let mut d = DMatrix::zeros(m, nz);
         let mut row = vec![0.0; 0];
         for (i, b) in self.blocks.iter().enumerate() {
             let model = b.kind.model();
@@ -426,8 +432,42 @@ impl Nmskf {
             let dzp = -(&ntw * DMatrix::from_column_slice(6, 6, dgz.as_slice()));
             d.view_mut((k, 0), (n_w, 6)).copy_from(&dzp);
             d.view_mut((k, 6), (n_w, 6)).copy_from(&ntw);
+            // Friction: unit tangential forces at each contact point (columns of the
+            // friction noise), in {g} about the gripper origin.
+            if self.cfg.friction > 0.0 {
+                for (i, b) in self.blocks.iter().enumerate() {
+                    let model = b.kind.model();
+                    let g = model.wrench_base(&b.lin, &sample.pose);
+                    let u = nalgebra::Vector3::new(g[0], g[1], g[2]);
+                    if u.norm() < 1e-12 {
+                        continue;
+                    }
+                    let u = u.normalize();
+                    let c = sample
+                        .pose
+                        .inverse_transform(&model.contact_point_world(&b.lin, &sample.pose));
+                    let a = if u[0].abs() < 0.9 {
+                        nalgebra::Vector3::x()
+                    } else {
+                        nalgebra::Vector3::y()
+                    };
+                    let t1 = u.cross(&a).normalize();
+                    let t2 = u.cross(&t1);
+                    for (j, t) in [t1, t2].iter().enumerate() {
+                        let m = c.cross(t);
+                        let col = nalgebra::Vector6::new(t[0], t[1], t[2], m[0], m[1], m[2]);
+                        let dc = &ntw * DVector::from_column_slice(col.as_slice());
+                        d.view_mut((k, 12 + 2 * i + j), (n_w, 1)).copy_from(&dc);
+                    }
+                }
+            }
         }
-        let mut sz = DMatrix::zeros(12, 12);
+        let mut sz = DMatrix::zeros(nz, nz);
+        for i in 0..k {
+            let sig = self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs();
+            sz[(12 + 2 * i, 12 + 2 * i)] = sig * sig;
+            sz[(13 + 2 * i, 13 + 2 * i)] = sig * sig;
+        }
         sz.view_mut((0, 0), (6, 6))
             .copy_from(&DMatrix::from_column_slice(
                 6,
