@@ -20,6 +20,7 @@
 //!
 //! The engine never prints; [`run`] returns a [`report::RunOutput`].
 
+pub mod init;
 pub mod report;
 
 use crate::compile::{CompiledHypothesis, CompiledLibrary};
@@ -187,6 +188,18 @@ struct Cf {
     evidence: BTreeMap<String, f64>,
     n_params: usize,
     last: Option<Projection>,
+    /// The transition that led into this CF (its proposals are the primitive models).
+    origin: Option<TransitionId>,
+    /// True once the first selection was made.
+    decided: bool,
+}
+
+/// Selection levels, in the order they are applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Level {
+    Base,
+    Primitive,
+    Reduction,
 }
 
 /// Per-CF record used to build the segments.
@@ -278,35 +291,58 @@ impl<'a> Engine<'a> {
         format!("{prefix}{c}")
     }
 
-    /// Feature id of every role: its key with the merges in force applied.
-    fn ids(&self, cf: &Cf) -> Vec<String> {
+    /// Merges and created features of the selections in force: the base, then the
+    /// primitive model, then (optionally) the reduction.
+    fn overlay(&self, cf: &Cf, upto: Level) -> (Vec<(String, String)>, Vec<Created>) {
         let mut merges = cf.base_merges.clone();
-        if let Some((sel, _)) = &cf.reduction {
-            if let Some(inst) = self.instance(cf, sel) {
-                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+        let mut created = cf.base_created.clone();
+        let mut levels = Vec::new();
+        if upto >= Level::Primitive {
+            if let Some((s, _)) = &cf.primitive {
+                levels.push((s, Level::Base));
             }
         }
+        if upto >= Level::Reduction {
+            if let Some((s, _)) = &cf.reduction {
+                levels.push((s, Level::Primitive));
+            }
+        }
+        for (sel, ctx_level) in levels {
+            let ctx = self.context_with(cf, &sel.roles, &merges, &created);
+            let _ = ctx_level;
+            let h = self.hyp(sel.source);
+            if let Some(inst) = h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance) {
+                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+                created.extend(creates_of(&inst));
+            }
+        }
+        (merges, created)
+    }
+
+    /// Feature id of every role: its key with the merges in force applied.
+    fn ids(&self, cf: &Cf) -> Vec<String> {
+        let (merges, _) = self.overlay(cf, Level::Reduction);
         resolve_ids(&cf.keys, &merges)
     }
 
     fn created(&self, cf: &Cf) -> Vec<Created> {
-        let mut c = cf.base_created.clone();
-        if let Some((sel, _)) = &cf.reduction {
-            if let Some(inst) = self.instance(cf, sel) {
-                c.extend(creates_of(&inst));
-            }
-        }
-        c
+        self.overlay(cf, Level::Reduction).1
     }
 
-    /// The instantiation context of a hypothesis of template `ht` bound to CF roles.
+    /// The instantiation context of a hypothesis bound to CF roles, after the given
+    /// merges and created features.
     ///
     /// Roles are bound by their stable keys; the existing features are the distinct
-    /// features after the base merges, each named by the key of its first role.
-    fn context(&self, cf: &Cf, roles: &[usize]) -> Context {
+    /// features after the merges, each named by the key of its first role.
+    fn context_with(
+        &self,
+        cf: &Cf,
+        roles: &[usize],
+        merges: &[(String, String)],
+        created: &[Created],
+    ) -> Context {
         let tpl = &self.lib.library.templates[cf.template];
-        let ids = resolve_ids(&cf.keys, &cf.base_merges);
-        let created = &cf.base_created;
+        let ids = resolve_ids(&cf.keys, merges);
         let mut existing: Vec<ExistingFeature> = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         for (r, id) in ids.iter().enumerate() {
@@ -345,34 +381,25 @@ impl<'a> Engine<'a> {
         }
     }
 
-    fn instance(&self, cf: &Cf, sel: &Selected) -> Option<Instance> {
-        let h = self.hyp(sel.source);
-        let ctx = self.context(cf, &sel.roles);
-        h.instantiate(&ctx)
-            .into_iter()
-            .find(|i| i.name == sel.instance)
+    fn identity(&self, cf: &Cf) -> Vec<usize> {
+        (0..self.lib.library.templates[cf.template].roles.len()).collect()
     }
 
-    /// Constraint instances in force (base, primitive and, optionally, the reduction).
-    fn in_force(&self, cf: &Cf, with_reduction: bool) -> Vec<Instance> {
-        let mut v: Vec<Instance> = cf
-            .base
-            .iter()
-            .filter_map(|s| self.instance(cf, s))
-            .collect();
-        if let Some((s, _)) = &cf.primitive {
-            if let Some(i) = self.instance(cf, s) {
-                v.push(i);
+    /// Instances of the base selections (hypotheses in force from earlier CFs).
+    fn base_instances(&self, cf: &Cf) -> Vec<Instance> {
+        let mut merges: Vec<(String, String)> = Vec::new();
+        let mut created: Vec<Created> = Vec::new();
+        let mut out = Vec::new();
+        for sel in &cf.base {
+            let ctx = self.context_with(cf, &sel.roles, &merges, &created);
+            let h = self.hyp(sel.source);
+            if let Some(inst) = h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance) {
+                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+                created.extend(creates_of(&inst));
+                out.push(inst);
             }
         }
-        if with_reduction {
-            if let Some((s, _)) = &cf.reduction {
-                if let Some(i) = self.instance(cf, s) {
-                    v.push(i);
-                }
-            }
-        }
-        v
+        out
     }
 
     fn evaluate(
@@ -385,9 +412,11 @@ impl<'a> Engine<'a> {
         let lift = CfLift::new(&kinds);
         let norm = Normalisation::new(&kinds);
         let post_lin = cf.nmskf.posterior();
+        // Start from the last projection, else from the linearisation points (the old
+        // blocks' last estimates and a new block's fitted initial estimate).
         let x_init = match &cf.last {
             Some(p) if p.x.len() == post_lin.lin.len() => p.x.clone(),
-            _ => unlift(&kinds, &post_lin.mu, &post_lin.lin),
+            _ => post_lin.lin.clone(),
         };
         let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
         let first = project(info, &lift, &norm, &refs, &x_init, &self.cfg.projection);
@@ -398,11 +427,7 @@ impl<'a> Engine<'a> {
             _ => {
                 let second = project(info, &lift, &norm, &refs, &alt, &self.cfg.projection);
                 match (first, second) {
-                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence {
-                        b
-                    } else {
-                        a
-                    }),
+                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence { b } else { a }),
                     (Ok(a), Err(_)) => Ok(a),
                     (Err(_), Ok(b)) => Ok(b),
                     (Err(e), Err(_)) => Err(e),
@@ -411,69 +436,136 @@ impl<'a> Engine<'a> {
         }
     }
 
-    /// Compare the reduction hypotheses of the CF's template (plus "no extra
-    /// hypothesis") and select the most plausible (IV-C step 5).
-    fn select_reduction(&mut self, cf: &mut Cf, at: usize) -> Result<(), FilterError> {
+    /// Steps 4–5: compare the primitive models proposed after the transition into this
+    /// CF (Table I, TR_i) and, on top of each, the template's reduction hypotheses
+    /// (F_i, plus "no extra hypothesis"); keep the most plausible pair and record a
+    /// switch when it changes while the CF lasts (IV-C step 5).
+    fn select_models(&mut self, cf: &mut Cf, at: usize) -> Result<(), FilterError> {
         if cf.nmskf.n_contacts() == 0 {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
         let info = Information::from_posterior(&post)?;
-        let base = self.in_force(cf, false);
-        let base_refs: Vec<&Instance> = base.iter().collect();
-        let mut best: Option<(f64, Option<(Selected, String)>, Projection)> = None;
-        let mut evidence = BTreeMap::new();
-        if let Ok(p) = self.evaluate(cf, &info, &base_refs) {
-            evidence.insert(NO_REDUCTION.to_string(), p.log_evidence);
-            best = Some((p.log_evidence, None, p));
-        }
+        let base = self.base_instances(cf);
+        let (bm, bc) = {
+            let mut m = cf.base_merges.clone();
+            let mut c = cf.base_created.clone();
+            for i in &base {
+                m.extend(i.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+                c.extend(creates_of(i));
+            }
+            (m, c)
+        };
+        let identity = self.identity(cf);
         let t = cf.template;
-        let n_roles = self.lib.library.templates[t].roles.len();
-        let identity: Vec<usize> = (0..n_roles).collect();
-        for (i, h) in self.lib.hypotheses[t].iter().enumerate() {
-            let ctx = self.context(cf, &identity);
-            for inst in h.instantiate(&ctx) {
-                let mut refs = base_refs.clone();
-                refs.push(&inst);
-                let Ok(p) = self.evaluate(cf, &info, &refs) else {
-                    continue;
-                };
-                let name = inst.name.clone();
-                evidence.insert(name.clone(), p.log_evidence);
-                if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+        // Primitive options.
+        let mut prims: Vec<Option<(Selected, Instance)>> = Vec::new();
+        match cf.origin {
+            Some(tid) if !self.lib.transitions[tid].propose.is_empty() => {
+                let ctx = self.context_with(cf, &identity, &bm, &bc);
+                for (i, h) in self.lib.transitions[tid].propose.iter().enumerate() {
+                    for inst in h.instantiate(&ctx) {
+                        let sel = Selected {
+                            source: HypSource::Transition(tid, i),
+                            instance: inst.name.clone(),
+                            roles: identity.clone(),
+                        };
+                        prims.push(Some((sel, inst)));
+                    }
+                }
+            }
+            _ => prims.push(None),
+        }
+        let mut evidence = BTreeMap::new();
+        type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
+        let mut best: Option<(f64, Choice, Projection)> = None;
+        for prim in &prims {
+            let mut m = bm.clone();
+            let mut c = bc.clone();
+            let mut cons: Vec<&Instance> = base.iter().collect();
+            if let Some((_, inst)) = prim {
+                m.extend(inst.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+                c.extend(creates_of(inst));
+                cons.push(inst);
+            }
+            let ctx = self.context_with(cf, &identity, &m, &c);
+            let mut reds: Vec<Option<(Selected, Instance)>> = vec![None];
+            let mut has_empty = false;
+            for (i, h) in self.lib.hypotheses[t].iter().enumerate() {
+                for inst in h.instantiate(&ctx) {
+                    if inst.is_empty() {
+                        has_empty = true;
+                    }
                     let sel = Selected {
-                        source: HypSource::Template(HypRef {
-                            template: t,
-                            index: i,
-                        }),
+                        source: HypSource::Template(HypRef { template: t, index: i }),
                         instance: inst.name.clone(),
                         roles: identity.clone(),
                     };
-                    best = Some((p.log_evidence, Some((sel, name)), p));
+                    reds.push(Some((sel, inst)));
+                }
+            }
+            if has_empty {
+                reds.remove(0);
+            }
+            let prim_name = prim.as_ref().map(|p| p.1.name.clone());
+            for red in &reds {
+                let mut all = cons.clone();
+                if let Some((_, inst)) = red {
+                    all.push(inst);
+                }
+                let Ok(p) = self.evaluate(cf, &info, &all) else {
+                    continue;
+                };
+                let red_name = red
+                    .as_ref()
+                    .map(|r| r.1.name.clone())
+                    .unwrap_or_else(|| NO_REDUCTION.to_string());
+                let key = match (&prim_name, red.as_ref().is_some_and(|r| !r.1.is_empty())) {
+                    (Some(pn), true) => format!("{pn} + {red_name}"),
+                    (Some(pn), false) => pn.clone(),
+                    (None, _) => red_name.clone(),
+                };
+                evidence.insert(key, p.log_evidence);
+                if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+                    let choice: Choice = (
+                        prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
+                        red.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
+                    );
+                    best = Some((p.log_evidence, choice, p));
                 }
             }
         }
-        if let Some((_, choice, proj)) = best {
-            let old = cf.reduction.as_ref().map(|r| r.1.clone());
-            let new = choice.as_ref().map(|r| r.1.clone());
-            if old != new {
-                let what = if cf.evidence.is_empty() {
-                    "reduction"
-                } else {
-                    "switch"
-                };
+        if let Some((_, (prim, red), proj)) = best {
+            let old = (
+                cf.primitive.as_ref().map(|r| r.1.clone()),
+                cf.reduction.as_ref().map(|r| r.1.clone()),
+            );
+            let new = (
+                prim.as_ref().map(|r| r.1.clone()),
+                red.as_ref().map(|r| r.1.clone()),
+            );
+            let tname = &self.lib.library.templates[t].name;
+            if old.0 != new.0 && new.0.is_some() {
                 self.decisions.push(DecisionReport {
                     sample: at,
-                    what: what.into(),
+                    what: if cf.decided { "switch" } else { "primitive" }.into(),
+                    detail: format!("{tname}: {}", new.0.clone().unwrap_or_default()),
+                });
+            }
+            if old.1 != new.1 || !cf.decided {
+                self.decisions.push(DecisionReport {
+                    sample: at,
+                    what: if cf.decided { "switch" } else { "reduction" }.into(),
                     detail: format!(
-                        "{}: {} ({} parameters)",
-                        self.lib.library.templates[t].name,
-                        new.clone().unwrap_or_else(|| NO_REDUCTION.into()),
+                        "{tname}: {} ({} parameters)",
+                        new.1.clone().unwrap_or_else(|| NO_REDUCTION.into()),
                         proj.n_params
                     ),
                 });
             }
-            cf.reduction = choice;
+            cf.decided = true;
+            cf.primitive = prim;
+            cf.reduction = red;
             cf.n_params = proj.n_params;
             for (k, v) in &evidence {
                 cf.evidence.insert(k.clone(), *v);
@@ -677,6 +769,8 @@ pub fn run(
         evidence: BTreeMap::new(),
         n_params: 0,
         last: None,
+        origin: None,
+        decided: false,
     };
     let m = cfg.snis_window.max(1);
     let mut snis = Snis::new(m, cfg.snis_alpha);
@@ -740,7 +834,7 @@ pub fn run(
             deciding = None;
             // Close the old CF's record at its restored state.
             let mut old = snap.clone();
-            eng.select_reduction(&mut old, det)?;
+            eng.select_models(&mut old, det)?;
             let rec = eng.record(&old);
             let (chosen, kind_text) = decide(&mut eng, &old, &buf, samples, det)?;
             let same = chosen.transition.is_none();
@@ -829,7 +923,7 @@ pub fn run(
         since_eval += 1;
         if cf.nmskf.n_contacts() > 0 && since_eval >= cfg.reevaluate_every {
             since_eval = 0;
-            eng.select_reduction(&mut cf, k)?;
+            eng.select_models(&mut cf, k)?;
         }
     }
     progress(samples.len());
@@ -840,7 +934,7 @@ pub fn run(
             let info = c.nmskf.update(&samples[ks])?;
             trace[ks].nis = info.nis;
         }
-        eng.select_reduction(&mut c, det)?;
+        eng.select_models(&mut c, det)?;
         let idx = cf_index(&records);
         for l in labels.iter_mut() {
             if *l == Label::Cf(usize::MAX) {
@@ -850,7 +944,7 @@ pub fn run(
         let rec = eng.record(&c);
         records.push(rec);
     } else {
-        eng.select_reduction(&mut cf, samples.len() - 1)?;
+        eng.select_models(&mut cf, samples.len() - 1)?;
         let rec = eng.record(&cf);
         records.push(rec);
     }
@@ -1013,7 +1107,7 @@ fn decide(
         {
             continue;
         }
-        let Some(cf) = transform(eng, snap, tid, buf, samples, det)? else {
+        let Some(cf) = transform(eng, snap, tid, buf, samples, det, None)? else {
             continue;
         };
         let rank = match tr.kind {
@@ -1029,7 +1123,7 @@ fn decide(
             infos: vec![],
         });
     }
-    for c in cands.iter_mut() {
+    let run_buffer = |c: &mut Candidate| {
         for &ks in buf {
             match c.cf.nmskf.update(&samples[ks]) {
                 Ok(info) => {
@@ -1043,25 +1137,66 @@ fn decide(
                 }
             }
         }
-    }
-    // Unilateral contacts (eqs. 5–7): every φ_i must keep its sign (positive with
-    // normals into free space) over the window; a candidate that needs a pulling
-    // contact is inconsistent.
+    };
     for c in cands.iter_mut() {
-        let k = c.cf.nmskf.n_contacts();
-        for i in 0..k {
-            let vals: Vec<f64> = c
-                .infos
-                .iter()
-                .filter_map(|inf| inf.phi.get(i).copied())
-                .collect();
-            if vals.is_empty() {
-                continue;
-            }
-            let negative = vals.iter().filter(|v| **v < 0.0).count();
-            if negative * 4 > vals.len() {
-                c.stat = f64::INFINITY;
-            }
+        run_buffer(c);
+    }
+    // Gains: a second pass over the window from the snapshot, with the new contact's
+    // prior mean and every linearisation point at the first pass' IEKF estimate, so
+    // that the wrench equation's early linearisation does not depend on the rough
+    // initial fit.
+    for c in cands.iter_mut() {
+        let Some(tid) = c.transition else { continue };
+        if lib.transitions[tid].transition.kind != TransitionKind::Gain || !c.stat.is_finite() {
+            continue;
+        }
+        let kinds = kinds_of(lib, c.cf.template);
+        let post = c.cf.nmskf.posterior();
+        let Ok(info) = Information::from_posterior(&post) else { continue };
+        let Ok(pr) = project(
+            &info,
+            &CfLift::new(&kinds),
+            &Normalisation::new(&kinds),
+            &[],
+            &post.lin,
+            &eng.cfg.projection,
+        ) else {
+            continue;
+        };
+        let np_new = kinds.last().map(|k| k.model().n_params()).unwrap_or(0);
+        let x_new = pr.x.rows(pr.x.len() - np_new, np_new).into_owned();
+        let keys = c.cf.keys.clone();
+        let Some(mut cf2) = transform(eng, snap, tid, buf, samples, det, Some(&x_new))? else {
+            continue;
+        };
+        cf2.keys = keys;
+        let mut o = 0;
+        for (i, k) in kinds.iter().enumerate() {
+            let n = k.model().n_params();
+            cf2.nmskf.set_linearisation(i, &pr.x.as_slice()[o..o + n]);
+            o += n;
+        }
+        let mut c2 = Candidate {
+            transition: c.transition,
+            rank: c.rank,
+            cf: cf2,
+            stat: 0.0,
+            dof: 0,
+            infos: vec![],
+        };
+        run_buffer(&mut c2);
+        if c2.stat.is_finite() {
+            *c = c2;
+        }
+    }
+    // The unilateral constraint (eqs. 5–7) is not applied here: along an edge or a
+    // face the decomposition of the wrench over the ECs is not observable (any two
+    // points of the edge span the same wrenches), so a negative φ̂ of one EC does not
+    // make the CF inconsistent. It is enforced on the new contact's initial fit.
+    if std::env::var("DBGE").is_ok() {
+        for c in &cands {
+            let phis: Vec<Vec<f64>> = c.infos.iter().take(3).map(|i| i.phi.clone()).collect();
+            eprintln!("det {det} cand {:?} rank {} stat {:.1} dof {} p {:.3e} phis {:?} nis {:?}", c.transition, c.rank, c.stat, c.dof, p_value(c.stat, c.dof), phis, c.infos.iter().map(|i| (i.nis*10.0).round()/10.0).collect::<Vec<_>>());
         }
     }
     let alpha = eng.cfg.snis_alpha;
@@ -1107,9 +1242,8 @@ fn decide(
             )
         }
     };
-    if let Some(tid) = chosen.transition {
-        select_primitive(eng, &mut chosen.cf, tid, det)?;
-        eng.select_reduction(&mut chosen.cf, det)?;
+    if chosen.transition.is_some() {
+        eng.select_models(&mut chosen.cf, det)?;
     }
     Ok((chosen, text))
 }
@@ -1123,6 +1257,7 @@ fn transform(
     buf: &[usize],
     samples: &[Sample],
     det: usize,
+    prior_mean: Option<&DVector<f64>>,
 ) -> Result<Option<Cf>, EngineError> {
     let lib = eng.lib;
     let tr = &lib.transitions[tid].transition;
@@ -1141,12 +1276,7 @@ fn transform(
             return Ok(None);
         }
     }
-    let mut merges = snap.base_merges.clone();
-    if let Some((sel, _)) = &snap.reduction {
-        if let Some(inst) = eng.instance(snap, sel) {
-            merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
-        }
-    }
+    let (mut merges, _) = eng.overlay(snap, Level::Reduction);
     let mut role_map: Vec<Option<usize>> = vec![None; from_t.roles.len()];
     for (ci, c) in from_t.contacts.iter().enumerate() {
         if let Some(Some(nci)) = tr.contact_map.get(ci) {
@@ -1189,10 +1319,18 @@ fn transform(
             let contact = &to_t.contacts[nc];
             for &r in &contact.roles {
                 let kind = lib.library.kinds[to_t.roles[r].kind].def.name.clone();
-                keys[r] = eng.fresh_id(&kind);
+                keys[r] = match prior_mean {
+                    // A second pass keeps the ids of the first.
+                    Some(_) => format!("{kind}#{r}"),
+                    None => eng.fresh_id(&kind),
+                };
             }
-            let Some(prior) = new_contact_prior(eng, snap, contact.ec, buf, samples, det) else {
-                return Ok(None);
+            let prior = match prior_mean {
+                Some(x) => (x.clone(), default_prior_cov(contact.ec, &eng.cfg.prior)),
+                None => match new_contact_prior(eng, snap, contact.ec, buf, samples, det) {
+                    Some(p) => p,
+                    None => return Ok(None),
+                },
             };
             nmskf.add_contact(contact.ec, &prior.0, &prior.1)?;
         }
@@ -1214,6 +1352,8 @@ fn transform(
         evidence: BTreeMap::new(),
         n_params: to_t.n_params,
         last: None,
+        origin: Some(tid),
+        decided: false,
     }))
 }
 
@@ -1237,98 +1377,58 @@ fn new_contact_prior(
         }
         return Some((x, cov));
     }
-    let mut p = Vector3::zeros();
-    let mut n = Vector3::zeros();
-    let mut cnt = 0.0;
-    for &ks in buf.iter().take(8) {
-        let s = &samples[ks];
-        let r = snap.nmskf.residual_wrench(s);
-        if let Some(x) =
-            crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force)
-        {
-            p += Vector3::new(x[0], x[1], x[2]);
-            n += Vector3::new(x[3], x[4], x[5]);
-            cnt += 1.0;
+    let noise = eng.cfg.filter_noise();
+    let whiten = nalgebra::Vector6::from_fn(|i, _| 1.0 / noise.wrench[(i, i)].sqrt());
+    let pose_std = noise.pose[(0, 0)].sqrt().max(1e-6) * 3.0;
+    let blocks = snap.nmskf.blocks();
+    let fit_samples: Vec<init::FitSample> = buf
+        .iter()
+        .take(12)
+        .map(|&ks| {
+            let s = &samples[ks];
+            let mut old = nalgebra::DMatrix::zeros(6, blocks.len());
+            for (i, b) in blocks.iter().enumerate() {
+                old.column_mut(i)
+                    .copy_from(&b.kind.model().wrench_base(&b.lin, &s.pose));
+            }
+            init::FitSample { sample: s, old }
+        })
+        .collect();
+    let mut starts_n: Vec<Vector3<f64>> = Vec::new();
+    let mut starts_p: Vec<Vector3<f64>> = vec![Vector3::zeros()];
+    // Existing vertices are not used as starts: a new contact at an existing vertex
+    // makes the wrench base rank-deficient, a degenerate fit that explains any
+    // moment with large opposite wrench coordinates.
+    for b in blocks {
+        if b.kind == EcKind::VertexFace {
+            starts_n.push(Vector3::new(b.lin[3], b.lin[4], b.lin[5]));
         }
     }
-    if cnt == 0.0 {
-        return None;
+    if let Some(&ks) = buf.first() {
+        let s = &samples[ks];
+        let r = snap.nmskf.residual_wrench(s);
+        if let Some(x) = crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force) {
+            starts_n.push(Vector3::new(x[3], x[4], x[5]));
+            starts_p.push(Vector3::new(x[0], x[1], x[2]));
+        }
     }
-    p /= cnt;
-    let mut n = n.normalize();
-    // Approach velocity of the contact point before the detection (eqs. 5–6).
-    let back = det.saturating_sub(eng.cfg.snis_window + 5);
-    let s0 = &samples[back];
-    let s1 = &samples[det.min(samples.len() - 1)];
-    let v = s1.pose.transform(&p) - s0.pose.transform(&p);
-    if crate::model::unilateral_sign(&n, &v) < 0.0 && v.norm() > 1e-4 && cnt < 1.0 {
-        n = -n;
+    let fit = init::fit_vertex_face(
+        &fit_samples,
+        &starts_n,
+        &starts_p,
+        &whiten,
+        pose_std,
+        eng.cfg.prior.sigma_p(),
+    );
+    if std::env::var("DBGE").is_ok() {
+        eprintln!("fit at {det}: {:?}", fit);
     }
+    let fit = fit?;
+    let (p, n) = (fit.p, fit.n);
+    let _ = det;
     let s = &samples[buf[0]];
     let d = n.dot(&s.pose.transform(&p));
     let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);
     Some((x, cov))
 }
 
-/// Step 4: the hypotheses proposed after a transition (Table I, TR_i).
-fn select_primitive(
-    eng: &mut Engine,
-    cf: &mut Cf,
-    tid: TransitionId,
-    det: usize,
-) -> Result<(), EngineError> {
-    let lib = eng.lib;
-    let props = &lib.transitions[tid].propose;
-    if props.is_empty() || cf.nmskf.n_contacts() == 0 {
-        return Ok(());
-    }
-    let post = cf.nmskf.posterior();
-    let info = Information::from_posterior(&post)?;
-    let base = eng.in_force(cf, false);
-    let n_roles = lib.library.templates[cf.template].roles.len();
-    let identity: Vec<usize> = (0..n_roles).collect();
-    let mut best: Option<(f64, Selected, Projection)> = None;
-    for (i, h) in props.iter().enumerate() {
-        let ctx = eng.context(cf, &identity);
-        for inst in h.instantiate(&ctx) {
-            let mut refs: Vec<&Instance> = base.iter().collect();
-            refs.push(&inst);
-            let Ok(p) = eng.evaluate(cf, &info, &refs) else {
-                continue;
-            };
-            cf.evidence.insert(inst.name.clone(), p.log_evidence);
-            if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
-                best = Some((
-                    p.log_evidence,
-                    Selected {
-                        source: HypSource::Transition(tid, i),
-                        instance: inst.name.clone(),
-                        roles: identity.clone(),
-                    },
-                    p,
-                ));
-            }
-        }
-    }
-    if let Some((_, sel, proj)) = best {
-        if let Some(inst) = eng.instance(cf, &sel) {
-            cf.base_merges
-                .extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
-            cf.base_created.extend(creates_of(&inst));
-        }
-        eng.decisions.push(DecisionReport {
-            sample: det,
-            what: "primitive".into(),
-            detail: format!(
-                "{}: {}",
-                lib.library.templates[cf.template].name, sel.instance
-            ),
-        });
-        let name = sel.instance.clone();
-        cf.primitive = Some((sel, name));
-        cf.n_params = proj.n_params;
-        eng.relinearise(cf, &proj);
-        cf.last = Some(proj);
-    }
-    Ok(())
-}

@@ -380,8 +380,8 @@ impl Nmskf {
         let k = self.blocks.len();
         let ww = self.whiten * sample.wrench;
         let n = self.mu.len();
-        let g = self.wrench_bases(sample);
-        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g;
+        let g_mu = self.wrench_bases(sample);
+        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g_mu;
         let (phi, _, rank, nmat) = self.decompose(&gw, &ww);
         let n_w = 6 - rank;
         let m = k + n_w;
@@ -427,7 +427,9 @@ impl Nmskf {
                 h.view_mut((k, b.offset), (n_w, nl)).copy_from(&hi);
                 dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * phi[i];
             }
-            let e_w = nmat.transpose() * DVector::from_column_slice(ww.as_slice());
+            let resid = DVector::from_column_slice(sample.wrench.as_slice())
+                - &g_mu * DVector::from_column_slice(&phi);
+            let e_w = &ntw * resid;
             e0.rows_mut(k, n_w).copy_from(&e_w);
             let dzp = -(&ntw * DMatrix::from_column_slice(6, 6, dgz.as_slice()));
             d.view_mut((k, 0), (n_w, 6)).copy_from(&dzp);
@@ -463,8 +465,10 @@ impl Nmskf {
             }
         }
         let mut sz = DMatrix::zeros(nz, nz);
+        // Friction on one contact cannot exceed μ times the whole measured force.
+        let f_total = sample.wrench.fixed_rows::<3>(0).norm();
         for i in 0..k {
-            let sig = self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs();
+            let sig = self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs().min(f_total);
             sz[(12 + 2 * i, 12 + 2 * i)] = sig * sig;
             sz[(13 + 2 * i, 13 + 2 * i)] = sig * sig;
         }

@@ -1,0 +1,153 @@
+//! Initial estimate of a newly gained vertex-face contact (the mean of its V-A prior
+//! and its first linearisation point).
+//!
+//! After a gain the measured wrench is `w_s = Σ_i φ_{s,i} G_i(s) + φ_{s,new} G_new(s)`
+//! with `G_new = [Rᵀn; p × Rᵀn]`. The part of `w` that the old base does not span is
+//! *not* the new contact's wrench (its component along the old span is lost), so the
+//! new contact is fitted jointly over the first samples after the detection by
+//! alternating least squares: per-sample wrench coordinates `φ` given `(p, n)`, then
+//! the normal from the new contact's forces, the vertex from its moments and from the
+//! pose equation `n · (R p + t) = d`. Several starts (the existing faces' normals, the
+//! residual force direction; the existing vertices, the residual line of action) are
+//! tried and the fit with the smallest whitened residual and positive `φ_new` wins.
+
+use crate::geometry::Sample;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
+
+/// Inputs of the fit for one sample.
+pub struct FitSample<'a> {
+    /// The sample.
+    pub sample: &'a Sample,
+    /// Wrench bases of the existing contacts at this sample (6 × k).
+    pub old: DMatrix<f64>,
+}
+
+/// A fitted new contact.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    /// Vertex in `{g}`.
+    pub p: Vector3<f64>,
+    /// Unit normal in `{w}` (force on the object along `+n`).
+    pub n: Vector3<f64>,
+    /// Face offset.
+    pub d: f64,
+    /// Whitened residual per sample (mean square).
+    pub score: f64,
+}
+
+fn solve_phi(g: &DMatrix<f64>, w: &Vector6<f64>, wh: &Vector6<f64>) -> DVector<f64> {
+    let gw = DMatrix::from_fn(6, g.ncols(), |r, c| g[(r, c)] * wh[r]);
+    let ww = DVector::from_fn(6, |r, _| w[r] * wh[r]);
+    let svd = gw.svd(true, true);
+    svd.solve(&ww, 1e-9)
+        .unwrap_or_else(|_| DVector::zeros(g.ncols()))
+}
+
+fn new_base(p: &Vector3<f64>, n: &Vector3<f64>, s: &Sample) -> Vector6<f64> {
+    let u = s.pose.r.transpose() * n;
+    let m = p.cross(&u);
+    Vector6::new(u[0], u[1], u[2], m[0], m[1], m[2])
+}
+
+/// Fit a new v-f contact. `whiten` holds `1/σ` per wrench component, `pose_std` the
+/// standard deviation of a pose equation (m),
+/// `prior_std` that of the vertex around each start (m).
+pub fn fit_vertex_face(
+    samples: &[FitSample],
+    starts_n: &[Vector3<f64>],
+    starts_p: &[Vector3<f64>],
+    whiten: &Vector6<f64>,
+    pose_std: f64,
+    prior_std: f64,
+) -> Option<Fit> {
+    if samples.is_empty() {
+        return None;
+    }
+    let k = samples[0].old.ncols();
+    let mut best: Option<Fit> = None;
+    for n0 in starts_n {
+        if n0.norm() < 1e-9 {
+            continue;
+        }
+        for p0 in starts_p {
+            let mut n = n0.normalize();
+            let mut p = *p0;
+            let mut d = samples
+                .iter()
+                .map(|fs| n.dot(&fs.sample.pose.transform(&p)))
+                .sum::<f64>()
+                / samples.len() as f64;
+            let mut score = f64::INFINITY;
+            let mut positive = false;
+            for _ in 0..12 {
+                // (a) wrench coordinates per sample.
+                let mut phis = Vec::with_capacity(samples.len());
+                let mut sc = 0.0;
+                for fs in samples {
+                    let mut g = DMatrix::zeros(6, k + 1);
+                    g.view_mut((0, 0), (6, k)).copy_from(&fs.old);
+                    g.column_mut(k).copy_from(&new_base(&p, &n, fs.sample));
+                    let phi = solve_phi(&g, &fs.sample.wrench, whiten);
+                    let r = fs.sample.wrench - Vector6::from_column_slice((&g * &phi).as_slice());
+                    sc += r.component_mul(whiten).norm_squared();
+                    let pose_r = (n.dot(&fs.sample.pose.transform(&p)) - d) / pose_std;
+                    sc += pose_r * pose_r;
+                    phis.push(phi);
+                }
+                score = sc / samples.len() as f64;
+                // Unilateral (eqs. 5–7): every contact pushes on most samples.
+                positive = (0..=k).all(|i| phis.iter().filter(|f| f[i] > 0.0).count() * 4 > phis.len() * 3);
+                // (b) normal from the new contact's forces (in {w}).
+                let mut nsum = Vector3::zeros();
+                for (fs, phi) in samples.iter().zip(&phis) {
+                    let mut r = fs.sample.wrench;
+                    for i in 0..k {
+                        r -= fs.old.column(i) * phi[i];
+                    }
+                    let f = Vector3::new(r[0], r[1], r[2]);
+                    nsum += fs.sample.pose.r * f * phi[k].signum();
+                }
+                if nsum.norm() > 1e-9 {
+                    n = nsum.normalize();
+                }
+                // (c) vertex and offset from the moments and the pose equation.
+                // A weak prior (σ = prior_std) keeps directions the few samples do not
+                // observe (along the line of action) at the start point.
+                let rows = samples.len() * 4 + 3;
+                let mut a = DMatrix::zeros(rows, 4);
+                let mut b = DVector::zeros(rows);
+                for c in 0..3 {
+                    a[(rows - 3 + c, c)] = 1.0 / prior_std;
+                    b[rows - 3 + c] = p0[c] / prior_std;
+                }
+                for (j, (fs, phi)) in samples.iter().zip(&phis).enumerate() {
+                    let mut r = fs.sample.wrench;
+                    for i in 0..k {
+                        r -= fs.old.column(i) * phi[i];
+                    }
+                    let u = fs.sample.pose.r.transpose() * n;
+                    let sk: Matrix3<f64> = -crate::geometry::skew(&u) * phi[k];
+                    for q in 0..3 {
+                        for c in 0..3 {
+                            a[(4 * j + q, c)] = sk[(q, c)] * whiten[3 + q];
+                        }
+                        b[4 * j + q] = r[3 + q] * whiten[3 + q];
+                    }
+                    for c in 0..3 {
+                        a[(4 * j + 3, c)] = u[c] / pose_std;
+                    }
+                    a[(4 * j + 3, 3)] = -1.0 / pose_std;
+                    b[4 * j + 3] = -n.dot(&fs.sample.pose.t) / pose_std;
+                }
+                if let Ok(sol) = a.svd(true, true).solve(&b, 1e-12) {
+                    p = Vector3::new(sol[0], sol[1], sol[2]);
+                    d = sol[3];
+                }
+            }
+            if positive && best.as_ref().is_none_or(|b| score < b.score) && score.is_finite() {
+                best = Some(Fit { p, n, d, score });
+            }
+        }
+    }
+    best
+}
