@@ -1029,9 +1029,15 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
             continue;
         }
         for (member, e) in expr::check_kind(&k.def, &scope) {
+            let span = k
+                .derived_src
+                .iter()
+                .find(|(n, _)| *n == member)
+                .and_then(|(_, t)| e.span().and_then(|sp| t.sub_span(sp.range())).or(t.span.clone()))
+                .or(k.span.clone());
             errs.push(CompileError::Expr {
                 context: format!("member `{member}` of kind `{}`", k.def.name),
-                span: k.span.clone(),
+                span,
                 error: e,
             });
         }

@@ -203,6 +203,8 @@ pub struct Kind {
     pub span: Loc,
     /// The declaration had errors (dependent checks are skipped).
     pub broken: bool,
+    /// Source of each derived member's definition (for error locations).
+    pub derived_src: Vec<(String, Text)>,
 }
 
 impl Kind {
@@ -799,6 +801,14 @@ fn resolve_kinds(r: &mut Resolver) -> Vec<Kind> {
             normalisation: k.normalisation.clone(),
             span: sp(&k.name),
             broken: r.errs.len() > n_errs,
+            derived_src: k
+                .members
+                .iter()
+                .filter_map(|m| match m {
+                    schema::MemberDecl::Derived(n, e) => Some((n.value.clone(), e.clone())),
+                    _ => None,
+                })
+                .collect(),
         });
     }
     out
@@ -888,6 +898,7 @@ fn resolve_template_shape(
     let mut contacts = Vec::new();
     let mut roles: Vec<Role> = Vec::new();
     let mut offset = 0;
+    let n_errs = r.errs.len();
     if t.contacts.len() > MAX_CONTACTS {
         r.errs.push(LibraryError::Limit {
             what: format!("contacts in template `{}`", t.name.value),
@@ -897,7 +908,6 @@ fn resolve_template_shape(
         });
     }
     let ct_names: Vec<&str> = cts.iter().map(|c| c.ec.name()).collect();
-    let n_errs = r.errs.len();
     let mut silent_broken = false;
     for c in t.contacts.iter().take(MAX_CONTACTS) {
         let Some(ti) = cts.iter().position(|x| x.ec.name() == c.ty.as_str()) else {
