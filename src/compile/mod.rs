@@ -36,6 +36,8 @@ use std::sync::Arc;
 
 /// Most instances of one hypothesis analysed at compile time.
 pub const MAX_INSTANCES: usize = 512;
+/// Most instance pairs compared when judging two hypotheses redundant.
+pub const MAX_REDUNDANCY_PAIRS: usize = 2048;
 /// Random starts per projection before a set is declared inconsistent.
 pub const STARTS: usize = 6;
 /// Gauss–Newton iterations per start.
@@ -1452,22 +1454,26 @@ fn same_manifolds(cl: &CompiledLibrary, a: &CompiledHypothesis, b: &CompiledHypo
     }
     let n = ctx.n_state;
     let t = a.template;
+    // Bound the pairwise work (each pair costs a projection and three ranks).
+    if ia.len() * ib.len() > MAX_REDUNDANCY_PAIRS {
+        return false;
+    }
     // Every instance of a matches some instance of b and vice versa.
     let covers = |xs: &[Instance], bx: &[Instance], ys: &[Instance], by: &[Instance]| -> bool {
         xs.iter().enumerate().all(|(k, x)| {
+            let mut sx = Stack::new(bx, Some(x), n, cl, t);
+            let (fx, px, _) = sx.find_feasible(0xE0 + k as u64);
+            if !fx {
+                return false;
+            }
+            let (_, jx) = sx.constraint_jac(&px);
+            let rx = rank(sx.rows, n, &jx);
             ys.iter().any(|y| {
-                let mut sx = Stack::new(bx, Some(x), n, cl, t);
-                let (fx, px, _) = sx.find_feasible(0xE0 + k as u64);
-                if !fx {
-                    return false;
-                }
                 let mut sy = Stack::new(by, Some(y), n, cl, t);
                 let (ry, jy) = sy.constraint_jac(&px);
                 if ry.iter().map(|r| r * r).sum::<f64>().sqrt() > 1e-6 {
                     return false;
                 }
-                let (_, jx) = sx.constraint_jac(&px);
-                let rx = rank(sx.rows, n, &jx);
                 let ryk = rank(sy.rows, n, &jy);
                 let mut both = jx.clone();
                 both.extend_from_slice(&jy);
