@@ -30,15 +30,25 @@ fn check_shipped_libraries_exits_zero() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{err}");
-    assert!(err.contains("check ok: 2 libraries, 0 errors, 0 warnings"), "{err}");
+    assert!(
+        err.contains("check ok: 2 libraries, 0 errors, 0 warnings"),
+        "{err}"
+    );
 }
 
 #[test]
 fn check_broken_library_exits_one_with_rendered_diagnostics() {
-    let out = bin().arg("check").arg(fixture("unknown_template")).output().unwrap();
+    let out = bin()
+        .arg("check")
+        .arg(fixture("unknown_template"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("error[E0102]: unknown template `edge_fase`"), "{err}");
+    assert!(
+        err.contains("error[E0102]: unknown template `edge_fase`"),
+        "{err}"
+    );
     assert!(err.contains("unknown_template.ron:27:47"), "{err}");
     assert!(err.contains("^^^^^^^^^^^ not a known template"), "{err}");
     assert!(err.contains("= help: did you mean `edge_face`?"), "{err}");
@@ -46,7 +56,11 @@ fn check_broken_library_exits_one_with_rendered_diagnostics() {
 
 #[test]
 fn check_unreadable_input_exits_two() {
-    let out = bin().arg("check").arg(root().join("no/such/file.ron")).output().unwrap();
+    let out = bin()
+        .arg("check")
+        .arg(root().join("no/such/file.ron"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("error[E0001]: cannot read"), "{err}");
@@ -83,7 +97,9 @@ fn check_json_is_machine_readable() {
     assert_eq!(files.len(), 2);
     assert_eq!(files[1]["errors"], 0);
     let d = &files[0]["diagnostics"][0];
-    for key in ["file", "line", "col", "end", "severity", "code", "message", "help"] {
+    for key in [
+        "file", "line", "col", "end", "severity", "code", "message", "help",
+    ] {
         assert!(d.get(key).is_some(), "missing {key} in {d}");
     }
     assert_eq!(d["code"], "E0103");
@@ -94,14 +110,31 @@ fn check_json_is_machine_readable() {
 
 #[test]
 fn graph_prints_text_and_dot() {
-    let out = bin().arg("graph").arg(lib("polyhedral.ron")).output().unwrap();
+    let out = bin()
+        .arg("graph")
+        .arg(lib("polyhedral.ron"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(0));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("template edge_face: 14 primitive parameters"), "{text}");
-    assert!(text.contains("hypothesis F1-H1 -> 8 parameters (3 instances)"), "{text}");
-    assert!(text.contains("gain vertex_face -> edge_face (new v2/f2)"), "{text}");
+    assert!(
+        text.contains("template edge_face: 14 primitive parameters"),
+        "{text}"
+    );
+    assert!(
+        text.contains("hypothesis F1-H1 -> 8 parameters (3 instances)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("gain vertex_face -> edge_face (new v2/f2)"),
+        "{text}"
+    );
 
-    let out = bin().args(["graph", "--dot"]).arg(lib("polyhedral.ron")).output().unwrap();
+    let out = bin()
+        .args(["graph", "--dot"])
+        .arg(lib("polyhedral.ron"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(0));
     let dot = String::from_utf8_lossy(&out.stdout);
     assert!(dot.starts_with("digraph \"polyhedral\" {"), "{dot}");
@@ -115,10 +148,18 @@ fn graph_prints_text_and_dot() {
 
 #[test]
 fn graph_of_broken_library_fails_with_diagnostics() {
-    let out = bin().arg("graph").arg(fixture("unreachable")).output().unwrap();
+    let out = bin()
+        .arg("graph")
+        .arg(fixture("unreachable"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("E0202"));
-    let out = bin().arg("graph").arg(Path::new("/nonexistent.ron")).output().unwrap();
+    let out = bin()
+        .arg("graph")
+        .arg(Path::new("/nonexistent.ron"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
 

@@ -10,14 +10,20 @@ use polyfeat::library::{LoadOptions, TransitionKind};
 use std::path::Path;
 
 fn shipped(name: &str) -> CompiledLibrary {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("library").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("library")
+        .join(name);
     load_library(&p, &LoadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e:?}"))
 }
 
 fn counts(cl: &CompiledLibrary, t: &str, h: &str) -> Vec<usize> {
     let h = cl.find(t, h).unwrap_or_else(|| panic!("{t}/{h}"));
     assert!(!h.analysis.is_empty(), "{t}/{} not analysed", h.name);
-    assert!(h.analysis.iter().all(|a| a.feasible), "{t}/{} infeasible", h.name);
+    assert!(
+        h.analysis.iter().all(|a| a.feasible),
+        "{t}/{} infeasible",
+        h.name
+    );
     h.analysis.iter().map(|a| a.params).collect()
 }
 
@@ -27,13 +33,23 @@ fn polyhedral_reproduces_the_paper_parameter_counts() {
     let lib = &cl.library;
     let n = |t: &str| lib.templates[lib.template(t).unwrap()].n_params;
     // Primitive models (II-E): 7 per v-f EC.
-    assert_eq!((n("vertex_face"), n("edge_face"), n("face_face"), n("face_face_vertex")), (7, 14, 21, 28));
+    assert_eq!(
+        (
+            n("vertex_face"),
+            n("edge_face"),
+            n("face_face"),
+            n("face_face_vertex")
+        ),
+        (7, 14, 21, 28)
+    );
     // II-F: e-f 14 -> 9 (f2 = f1 and v2 in the object face through v1), -> 8 with a
     // known edge direction; V-B: f-f 21 -> 10, f-f + v-f 28 -> 15.
     assert!(counts(&cl, "edge_face", "F1-H2").iter().all(|&c| c == 9));
     assert!(counts(&cl, "edge_face", "F1-H1").iter().all(|&c| c == 8));
     assert!(counts(&cl, "face_face", "F2-H1").iter().all(|&c| c == 10));
-    assert!(counts(&cl, "face_face_vertex", "F3-H1").iter().all(|&c| c == 15));
+    assert!(counts(&cl, "face_face_vertex", "F3-H1")
+        .iter()
+        .all(|&c| c == 15));
     // One instance per gripper axis for the box hypotheses.
     assert_eq!(counts(&cl, "edge_face", "F1-H1").len(), 3);
     // Faces coincide only: 14 - 4.
@@ -74,7 +90,10 @@ fn polyhedral_encodes_table_one() {
             })
             .unwrap();
         let names: Vec<&str> = tr.propose.iter().map(|h| h.name.as_str()).collect();
-        assert_eq!(names, vec![format!("TR{}-H1", k + 1), format!("TR{}-H2", k + 1)]);
+        assert_eq!(
+            names,
+            vec![format!("TR{}-H1", k + 1), format!("TR{}-H2", k + 1)]
+        );
         assert_eq!(tr.propose[1].analysis.len(), n_existing, "{from}->{to}");
     }
     // Contact losses out of every contact template and a false alarm on every one.
@@ -84,12 +103,24 @@ fn polyhedral_encodes_table_one() {
         assert!(kinds.contains(&TransitionKind::FalseAlarm), "{}", tpl.name);
         if !tpl.contacts.is_empty() {
             let losses = kinds.iter().filter(|k| **k == TransitionKind::Loss).count();
-            assert_eq!(losses, tpl.contacts.len(), "{}: one loss per contact", tpl.name);
+            assert_eq!(
+                losses,
+                tpl.contacts.len(),
+                "{}: one loss per contact",
+                tpl.name
+            );
         }
     }
     // Named assumptions on the box hypotheses.
-    assert_eq!(cl.find("edge_face", "F1-H1").unwrap().assumptions, vec!["box"]);
-    assert!(cl.find("face_face_vertex", "F3-H1").unwrap().assumptions.contains(&"wall".to_string()));
+    assert_eq!(
+        cl.find("edge_face", "F1-H1").unwrap().assumptions,
+        vec!["box"]
+    );
+    assert!(cl
+        .find("face_face_vertex", "F3-H1")
+        .unwrap()
+        .assumptions
+        .contains(&"wall".to_string()));
 }
 
 struct Rng(u64);
@@ -185,7 +216,10 @@ fn instantiation_binds_offsets_names_and_merges() {
             .roles
             .iter()
             .zip(ids)
-            .map(|(r, id)| RoleBinding { id: id.into(), offset: base + r.offset })
+            .map(|(r, id)| RoleBinding {
+                id: id.into(),
+                offset: base + r.offset,
+            })
             .collect(),
         existing: vec![
             ExistingFeature::block("A", "vertex", base),
@@ -209,7 +243,13 @@ fn instantiation_binds_offsets_names_and_merges() {
         assert_eq!(res[k], x[base + 14 + k] - x[base + 7 + k]);
         assert_eq!(jac[k * x.len() + base + 14 + k], 1.0);
         assert_eq!(jac[k * x.len() + base + 7 + k], -1.0);
-        assert_eq!(jac[k * x.len()..(k + 1) * x.len()].iter().filter(|v| **v != 0.0).count(), 2);
+        assert_eq!(
+            jac[k * x.len()..(k + 1) * x.len()]
+                .iter()
+                .filter(|v| **v != 0.0)
+                .count(),
+            2
+        );
     }
     // Wrong state size: NaN, no panic.
     let mut r2 = vec![0.0; 3];
@@ -272,7 +312,10 @@ Library(
     assert_eq!(cl.transitions_from(pushed).len(), 3);
     let h = cl.find("pushed", "same-height").unwrap();
     assert_eq!(h.params(), Some(13));
-    assert_eq!(cl.find("pushed", "fence-square").unwrap().params(), Some(12));
+    assert_eq!(
+        cl.find("pushed", "fence-square").unwrap().params(),
+        Some(12)
+    );
     // Constraint value against the closed form: v2.z - v1.z.
     let (ctx, _) = cl.typical_context(h);
     let inst = &h.instantiate(&ctx)[0];

@@ -56,7 +56,11 @@ fn every_fixture_reports_its_diagnostic() {
         codes.insert(expected);
         insta::assert_snapshot!(name.as_str(), rendered);
     }
-    assert!(codes.len() >= 15, "only {} distinct codes: {codes:?}", codes.len());
+    assert!(
+        codes.len() >= 15,
+        "only {} distinct codes: {codes:?}",
+        codes.len()
+    );
 }
 
 #[test]
@@ -82,7 +86,10 @@ fn json_diagnostics_carry_positions() {
 
 #[test]
 fn all_errors_are_collected_in_one_run() {
-    let (_, text) = fixtures().into_iter().find(|(n, _)| n == "many_errors").unwrap();
+    let (_, text) = fixtures()
+        .into_iter()
+        .find(|(n, _)| n == "many_errors")
+        .unwrap();
     let (codes, _) = render("many_errors", &text);
     for c in ["E0103", "E0201", "E0102"] {
         assert!(codes.contains(&c), "{c} missing from {codes:?}");

@@ -24,7 +24,11 @@ fn run(bytes: Vec<u8>) {
             let _ = d.to_json(Some(&rep.source));
         }
     }
-    assert!(t0.elapsed() < Duration::from_secs(10), "took {:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "took {:?}",
+        t0.elapsed()
+    );
 }
 
 fn mutate(text: &str, kind: u8, a: usize, b: usize) -> String {
@@ -58,7 +62,13 @@ fn mutate(text: &str, kind: u8, a: usize, b: usize) -> String {
         }
         1 => {
             let i = a % lines.len();
-            lines.iter().enumerate().filter(|(k, _)| *k != i).map(|(_, l)| *l).collect::<Vec<_>>().join("\n")
+            lines
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| *k != i)
+                .map(|(_, l)| *l)
+                .collect::<Vec<_>>()
+                .join("\n")
         }
         2 => {
             let i = a % lines.len();
@@ -123,13 +133,25 @@ fn nesting_depth_is_bounded_with_a_clear_error() {
 
 #[test]
 fn file_size_is_bounded_with_a_clear_error() {
-    let opts = LoadOptions { max_bytes: 1000, ..LoadOptions::default() };
+    let opts = LoadOptions {
+        max_bytes: 1000,
+        ..LoadOptions::default()
+    };
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("big.ron");
     std::fs::write(&p, vec![b' '; 5000]).unwrap();
     let err = library::read_source(&p, &opts).unwrap_err();
-    assert!(matches!(err, LibraryError::TooLarge { size: 5000, limit: 1000 }));
-    assert_eq!(err.to_string(), "library file is 5000 bytes; the limit is 1000 bytes");
+    assert!(matches!(
+        err,
+        LibraryError::TooLarge {
+            size: 5000,
+            limit: 1000
+        }
+    ));
+    assert_eq!(
+        err.to_string(),
+        "library file is 5000 bytes; the limit is 1000 bytes"
+    );
     assert!(err.is_unreadable());
     // Default limit: 1 MiB.
     assert_eq!(LoadOptions::default().max_bytes, 1 << 20);
@@ -137,6 +159,11 @@ fn file_size_is_bounded_with_a_clear_error() {
 
 #[test]
 fn invalid_utf8_is_reported_with_its_offset() {
-    let err = library::source_from_bytes("bad.ron", b"Library(\xff)".to_vec(), &LoadOptions::default()).unwrap_err();
+    let err = library::source_from_bytes(
+        "bad.ron",
+        b"Library(\xff)".to_vec(),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
     assert!(matches!(err, LibraryError::NotUtf8 { offset: 8 }));
 }

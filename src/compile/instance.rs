@@ -134,6 +134,7 @@ impl std::fmt::Debug for Instance {
 }
 
 impl Instance {
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         name: String,
         hypothesis: String,

@@ -12,6 +12,9 @@
 //! All errors are collected; [`check_source`] runs the whole pipeline for
 //! `polyfeat check`.
 
+// Errors are cold and carry their full context for the diagnostics.
+#![allow(clippy::result_large_err)]
+
 pub mod analysis;
 mod error;
 mod instance;
@@ -991,7 +994,7 @@ fn structural_rows(
     let _ = (tpl, existing);
     let n = n_slots * width;
     let offsets: Vec<usize> = (0..n_slots).map(|s| s * width).collect();
-    let mut rng = SplitMix(0x57A7_1C);
+    let mut rng = SplitMix(0x0057_A71C);
     let mut out = Vec::new();
     for cc in ccs {
         let m = cc.n_residuals();
@@ -1035,7 +1038,11 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
                 .derived_src
                 .iter()
                 .find(|(n, _)| *n == member)
-                .and_then(|(_, t)| e.span().and_then(|sp| t.sub_span(sp.range())).or(t.span.clone()))
+                .and_then(|(_, t)| {
+                    e.span()
+                        .and_then(|sp| t.sub_span(sp.range()))
+                        .or(t.span.clone())
+                })
                 .or(k.span.clone());
             errs.push(CompileError::Expr {
                 context: format!("member `{member}` of kind `{}`", k.def.name),

@@ -12,6 +12,9 @@
 //! ([`LibraryError`]); `E02xx` graph, expressions and constraint analysis
 //! ([`crate::compile::CompileError`]).
 
+// Errors are cold and carry their full context for the diagnostics.
+#![allow(clippy::result_large_err)]
+
 mod error;
 pub mod schema;
 pub mod span;
@@ -1376,7 +1379,9 @@ fn resolve_transitions(
                 span: sp(&tr.from),
             };
             // Which contacts map where.
-            let mut cases: Vec<(Option<usize>, Option<usize>, Vec<Option<usize>>)> = Vec::new();
+            // (new contact, lost contact, contact map)
+            type Case = (Option<usize>, Option<usize>, Vec<Option<usize>>);
+            let mut cases: Vec<Case> = Vec::new();
             match tr.kind {
                 TransitionKind::FalseAlarm => {
                     if from != to {

@@ -244,22 +244,20 @@ pub fn scan_literals(src: &str) -> Literals {
                         b'\\' => text.push('\\'),
                         b'"' => text.push('"'),
                         b'\'' => text.push('\''),
-                        b'u' => {
-                            // \u{XXXX}
-                            if i < n && b[i] == b'{' {
-                                let s = i + 1;
-                                while i < n && b[i] != b'}' {
-                                    i += 1;
-                                }
-                                if let Some(ch) = src
-                                    .get(s..i.min(n))
-                                    .and_then(|h| u32::from_str_radix(h, 16).ok())
-                                    .and_then(char::from_u32)
-                                {
-                                    text.push(ch);
-                                }
+                        // \u{XXXX}
+                        b'u' if i < n && b[i] == b'{' => {
+                            let s = i + 1;
+                            while i < n && b[i] != b'}' {
                                 i += 1;
                             }
+                            if let Some(ch) = src
+                                .get(s..i.min(n))
+                                .and_then(|h| u32::from_str_radix(h, 16).ok())
+                                .and_then(char::from_u32)
+                            {
+                                text.push(ch);
+                            }
+                            i += 1;
                         }
                         b'x' => {
                             if let Some(v) = src
@@ -290,7 +288,7 @@ pub fn scan_literals(src: &str) -> Literals {
                 i += ch_len;
             }
             let end = (i + 1).min(n);
-            let raw = (!escaped && closed).then(|| content_start..i);
+            let raw = (!escaped && closed).then_some(content_start..i);
             i = end;
             out.strings.push(Literal {
                 text,
