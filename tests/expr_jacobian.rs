@@ -255,3 +255,40 @@ fn eval_rejects_bad_shapes() {
     let huge = [usize::MAX, usize::MAX, usize::MAX];
     assert!(c.eval(&x, &huge, &mut ws, &mut res, &mut jac).is_err());
 }
+
+/// `join` stacks residuals and Jacobian rows of its parts exactly.
+#[test]
+fn join_stacks_parts() {
+    let sc = scope();
+    let a = compile("f2 == f1 && v2.z == v1.z", &sc).unwrap();
+    let b = compile("cross(e1.dir, ey) == 0", &sc).unwrap();
+    let j = CompiledConstraint::join(&[&a, &b]);
+    assert_eq!(j.n_residuals(), a.n_residuals() + b.n_residuals());
+    assert_eq!(
+        j.pretty(),
+        "f2 == f1 && v2.z == v1.z && cross(e1.dir, ey) == 0"
+    );
+    assert_eq!(j.equations().len(), 3);
+    assert_eq!(j.equations()[2].first_residual, 5);
+    assert_eq!(j.merges().len(), 1);
+    let again = compile(j.pretty(), &sc).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let off = offsets();
+    for _ in 0..POINTS {
+        let x = random_x(&mut rng);
+        let mut out = Vec::new();
+        for c in [&a, &b, &j, &again] {
+            let mut ws = c.workspace();
+            let mut r = vec![0.0; c.n_residuals()];
+            let mut jac = vec![0.0; c.n_residuals() * NX];
+            c.eval(&x, &off, &mut ws, &mut r, &mut jac).unwrap();
+            out.push((r, jac));
+        }
+        let stacked_r: Vec<f64> = [out[0].0.clone(), out[1].0.clone()].concat();
+        let stacked_j: Vec<f64> = [out[0].1.clone(), out[1].1.clone()].concat();
+        assert_eq!(out[2].0, stacked_r);
+        assert_eq!(out[2].1, stacked_j);
+        assert_eq!(out[3].0, stacked_r);
+        assert_eq!(out[3].1, stacked_j);
+    }
+}

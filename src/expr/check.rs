@@ -456,7 +456,6 @@ impl<'a> Ctx<'a> {
             });
         }
         if let Some(m) = kind.member(member) {
-            let path = format!("{fname}.{member}");
             return match &m.def {
                 MemberDef::Param(i) => match self.param(&fb, kind, *i, &fname, span) {
                     Some(n) => Val::Scalar(n),
@@ -472,7 +471,7 @@ impl<'a> Ctx<'a> {
                     }
                     Val::Vec3(out, kind.frame)
                 }
-                MemberDef::Derived(def) => self.derived(kind, member, def, fb, &fname, &path, span),
+                MemberDef::Derived(def) => self.derived(kind, member, def, fb, &fname, span),
             };
         }
         if let Some(i) = kind.part(member) {
@@ -519,7 +518,6 @@ impl<'a> Ctx<'a> {
         def: &str,
         fb: FeatureBinding,
         fname: &str,
-        _path: &str,
         span: Span,
     ) -> Val {
         let key = (kind.name.clone(), member.to_string());

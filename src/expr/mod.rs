@@ -41,6 +41,28 @@
 //!   against the zero vector. `&&` concatenates residuals. The top level must be a
 //!   constraint.
 //!
+//! # Scope, slots and evaluation
+//! The caller (the library layer) implements [`Scope`]: it answers what an identifier
+//! is ([`Binding`]: a feature of kind K with its parameter block in slot `s`, a
+//! feature made of parts, or a scalar/vec3 constant such as a quantifier value) and
+//! what members each kind has ([`KindDef`]). Member lookup on a feature tries the
+//! kind's members, then its parts. Derived member definitions resolve names to the
+//! kind's parts, then its other members, then scalar/vec3 constants of the scope;
+//! [`check_kind`] validates them once per kind, with spans into the definition.
+//!
+//! [`compile`] lowers a constraint to a flat scalar tape (vec3 operations expanded,
+//! constants folded, common subexpressions shared). [`CompiledConstraint::eval`]
+//! takes the state `x`, `offsets[s]` = offset of slot `s`'s block in `x`, and a
+//! [`Workspace`]; it writes the residuals and the exact row-major Jacobian without
+//! allocating. [`CompiledConstraint::join`] concatenates constraints over the same
+//! slot numbering (accumulated hypotheses).
+//!
+//! # Errors
+//! [`ExprError`] variants carry byte spans into the expression string, names,
+//! expected/found descriptions, "did you mean" suggestions (edit distance, `strsim`)
+//! and hints. A syntax error stops parsing; semantic errors are all collected (a failed
+//! operand is poisoned, so one mistake gives one error).
+//!
 //! # Why `cross(u, v) == 0` and not `norm(cross(u, v)) == 0`
 //! `norm` is `sqrt(u·u)`, whose derivative is unbounded at `u = 0`, exactly where such a
 //! constraint holds: its Jacobian at the solution is zero (rank 0 instead of 2), so the
@@ -53,6 +75,10 @@
 //! Sources longer than [`MAX_LEN`] bytes and trees or brackets nested deeper than
 //! [`MAX_DEPTH`] are rejected before any recursion, so no input can overflow the stack
 //! or take long to parse.
+
+// `ExprError` carries names, suggestions and hints by value; it is only built on the
+// (cold) error path of library loading, so its size does not matter.
+#![allow(clippy::result_large_err)]
 
 mod ast;
 mod check;

@@ -76,8 +76,8 @@ impl TapeBuilder {
     pub(crate) fn add(&mut self, a: Node, b: Node) -> Node {
         match (self.konst(a), self.konst(b)) {
             (Some(x), Some(y)) => self.constant(x + y),
-            (Some(x), _) if x == 0.0 => b,
-            (_, Some(y)) if y == 0.0 => a,
+            (Some(0.0), _) => b,
+            (_, Some(0.0)) => a,
             _ => {
                 let (a, b) = if a <= b { (a, b) } else { (b, a) };
                 self.push(Key::Bin(0, a, b), Op::Add(a, b))
@@ -87,19 +87,19 @@ impl TapeBuilder {
     pub(crate) fn sub(&mut self, a: Node, b: Node) -> Node {
         match (self.konst(a), self.konst(b)) {
             (Some(x), Some(y)) => self.constant(x - y),
-            (_, Some(y)) if y == 0.0 => a,
-            (Some(x), _) if x == 0.0 => self.neg(b),
+            (_, Some(0.0)) => a,
+            (Some(0.0), _) => self.neg(b),
             _ => self.push(Key::Bin(1, a, b), Op::Sub(a, b)),
         }
     }
     pub(crate) fn mul(&mut self, a: Node, b: Node) -> Node {
         match (self.konst(a), self.konst(b)) {
             (Some(x), Some(y)) => self.constant(x * y),
-            (Some(x), _) | (_, Some(x)) if x == 0.0 => self.constant(0.0),
-            (Some(x), _) if x == 1.0 => b,
-            (_, Some(y)) if y == 1.0 => a,
-            (Some(x), _) if x == -1.0 => self.neg(b),
-            (_, Some(y)) if y == -1.0 => self.neg(a),
+            (Some(0.0), _) | (_, Some(0.0)) => self.constant(0.0),
+            (Some(1.0), _) => b,
+            (_, Some(1.0)) => a,
+            (Some(-1.0), _) => self.neg(b),
+            (_, Some(-1.0)) => self.neg(a),
             _ => {
                 let (a, b) = if a <= b { (a, b) } else { (b, a) };
                 self.push(Key::Bin(2, a, b), Op::Mul(a, b))
@@ -110,8 +110,8 @@ impl TapeBuilder {
     pub(crate) fn div(&mut self, a: Node, b: Node) -> Node {
         match (self.konst(a), self.konst(b)) {
             (Some(x), Some(y)) if y != 0.0 => self.constant(x / y),
-            (Some(x), _) if x == 0.0 => self.constant(0.0),
-            (_, Some(y)) if y == 1.0 => a,
+            (Some(0.0), _) => self.constant(0.0),
+            (_, Some(1.0)) => a,
             _ => self.push(Key::Bin(3, a, b), Op::Div(a, b)),
         }
     }
@@ -280,6 +280,49 @@ impl CompiledConstraint {
             n_slots,
             slot_extent,
         }
+    }
+
+    /// The conjunction of several compiled constraints over the same slot numbering
+    /// (e.g. the accumulated reductions of an incremental hypothesis): residuals,
+    /// equations and merges in order, slots deduplicated by slot number, sources
+    /// joined with `&&`. Equation spans stay relative to their own source.
+    pub fn join(parts: &[&CompiledConstraint]) -> CompiledConstraint {
+        let mut ops = Vec::new();
+        let mut roots = Vec::new();
+        let mut slots: Vec<SlotUse> = Vec::new();
+        let mut merges = Vec::new();
+        let mut equations = Vec::new();
+        for c in parts {
+            let base = ops.len() as Node;
+            ops.extend(c.ops.iter().map(|op| match *op {
+                Op::Add(a, b) => Op::Add(a + base, b + base),
+                Op::Sub(a, b) => Op::Sub(a + base, b + base),
+                Op::Mul(a, b) => Op::Mul(a + base, b + base),
+                Op::Div(a, b) => Op::Div(a + base, b + base),
+                Op::Neg(a) => Op::Neg(a + base),
+                Op::Sqrt(a) => Op::Sqrt(a + base),
+                o @ (Op::Input { .. } | Op::Const(_)) => o,
+            }));
+            for q in &c.equations {
+                let mut q = q.clone();
+                q.first_residual += roots.len();
+                equations.push(q);
+            }
+            roots.extend(c.roots.iter().map(|r| r + base));
+            for s in &c.slots {
+                if !slots.iter().any(|t| t.slot == s.slot) {
+                    slots.push(s.clone());
+                }
+            }
+            merges.extend(c.merges.iter().cloned());
+        }
+        // `&&` is the loosest operator: joining the texts needs no parentheses.
+        let join_text = |f: fn(&CompiledConstraint) -> &str| {
+            parts.iter().map(|c| f(c)).collect::<Vec<_>>().join(" && ")
+        };
+        let source = join_text(|c| &c.source);
+        let pretty = join_text(|c| &c.pretty);
+        CompiledConstraint::from_parts(source, pretty, ops, roots, slots, merges, equations)
     }
 
     /// Number of scalar residuals.
