@@ -38,6 +38,7 @@
 //! | [`sim`] | V | deterministic ground-truth simulator |
 //! | [`io`] | — | demonstration CSV, model output |
 //! | [`cli`] | — | the `polyfeat` command line |
+//! | [`diag`] | — | located diagnostics, rustc-like and JSON rendering |
 
 pub mod cli;
 pub mod compile;

@@ -339,3 +339,25 @@ fn peg_in_hole_overrides_settings() {
     assert_eq!(counts(&cl, "tip_rim", "R-H1"), vec![11]);
     assert_eq!(counts(&cl, "jammed", "J-H1"), vec![14]);
 }
+
+#[test]
+fn a_selected_hypothesis_is_carried_into_the_next_template() {
+    let cl = shipped("polyhedral.ron");
+    let h = cl.find("edge_face", "F1-H1").unwrap();
+    let ff = cl.library.template("face_face").unwrap();
+    let ctx = cl.template_context(ff);
+    let carried = cl.context_in(h, ff, &ctx).unwrap();
+    let inst = &h.instantiate(&carried)[0];
+    assert_eq!(inst.n_state(), 21);
+    // f2 == f1 in the face_face layout: f1 at 3..7, f2 at 10..14.
+    let x: Vec<f64> = (0..21).map(|i| (i as f64).sin()).collect();
+    let mut res = vec![0.0; inst.len()];
+    let mut jac = vec![0.0; inst.len() * 21];
+    inst.eval(&x, &mut res, &mut jac);
+    for k in 0..4 {
+        assert_eq!(res[k], x[10 + k] - x[3 + k]);
+    }
+    // A hypothesis over v4 cannot be carried into a template without v4.
+    let f3 = cl.find("face_face_vertex", "F3-H1").unwrap();
+    assert_eq!(cl.context_in(f3, ff, &ctx).unwrap_err(), "v4");
+}

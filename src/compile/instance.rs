@@ -187,12 +187,6 @@ impl Instance {
             .collect::<Vec<_>>()
             .join(" && ")
     }
-
-    /// Residuals only.
-    pub fn residuals(&self, x: &[f64], res: &mut [f64]) {
-        let mut jac = vec![0.0; self.len * x.len()];
-        self.eval(x, res, &mut jac);
-    }
 }
 
 impl Constraints for Instance {

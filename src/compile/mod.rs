@@ -443,8 +443,44 @@ impl CompiledLibrary {
     /// at its first consistent instance) and the instances of those givens.
     pub fn typical_context(&self, h: &CompiledHypothesis) -> (Context, Vec<Instance>) {
         let mut errs = Vec::new();
-        let (ctx, base) = self.context_for(h.template, &h.given, &mut errs, &[]);
-        (ctx, base)
+        self.context_for(h.template, &h.given, &mut errs)
+    }
+
+    /// Rebind hypothesis `h` (written over its own template's roles) into template
+    /// `into`, whose roles are bound by `ctx` (in `into`'s role order): each role of
+    /// `h`'s template takes the binding of the role with the same name in `into`. This
+    /// is how a selected hypothesis stays in force after a transition (the engine's
+    /// accumulated constraints). Fails with the name of a role `h` uses that `into`
+    /// lacks.
+    pub fn context_in(
+        &self,
+        h: &CompiledHypothesis,
+        into: TemplateId,
+        ctx: &Context,
+    ) -> Result<Context, String> {
+        let tpl = &self.library.templates[into];
+        let gt = &self.library.templates[h.template];
+        let mut roles = Vec::new();
+        for (i, r) in gt.roles.iter().enumerate() {
+            match tpl.role(&r.name).and_then(|j| ctx.roles.get(j)) {
+                Some(b) => roles.push(b.clone()),
+                None => {
+                    if h.named_roles.contains(&i) {
+                        return Err(r.name.clone());
+                    }
+                    // Unused by the constraints: bind out of range; never read.
+                    roles.push(RoleBinding {
+                        id: r.name.clone(),
+                        offset: usize::MAX / 4,
+                    })
+                }
+            }
+        }
+        Ok(Context {
+            roles,
+            existing: ctx.existing.clone(),
+            n_state: ctx.n_state,
+        })
     }
 
     fn context_for(
@@ -452,9 +488,7 @@ impl CompiledLibrary {
         t: TemplateId,
         given: &[HypRef],
         errs: &mut Vec<(HypRef, String)>,
-        given_locs: &[Loc],
     ) -> (Context, Vec<Instance>) {
-        let _ = given_locs;
         let mut ctx = self.template_context(t);
         let mut base: Vec<Instance> = Vec::new();
         let mut order = Vec::new();
@@ -462,38 +496,14 @@ impl CompiledLibrary {
         for g in given {
             given_order(self, *g, &mut order, &mut seen, 0);
         }
-        let tpl = &self.library.templates[t];
         for g in order {
             let gh = self.hypothesis(g);
-            let gt = &self.library.templates[gh.template];
-            // Re-bind the given's roles by name into this template.
-            let mut roles = Vec::new();
-            let mut missing = None;
-            for (i, r) in gt.roles.iter().enumerate() {
-                match tpl.role(&r.name) {
-                    Some(j) => roles.push(RoleBinding {
-                        id: ctx.roles[j].id.clone(),
-                        offset: tpl.roles[j].offset,
-                    }),
-                    None => {
-                        if gh.named_roles.contains(&i) {
-                            missing = Some(r.name.clone());
-                        }
-                        roles.push(RoleBinding {
-                            id: r.name.clone(),
-                            offset: usize::MAX / 4,
-                        })
-                    }
+            let gctx = match self.context_in(gh, t, &ctx) {
+                Ok(c) => c,
+                Err(m) => {
+                    errs.push((g, m));
+                    continue;
                 }
-            }
-            if let Some(m) = missing {
-                errs.push((g, m));
-                continue;
-            }
-            let gctx = Context {
-                roles,
-                existing: ctx.existing.clone(),
-                n_state: ctx.n_state,
             };
             let insts = gh.instantiate(&gctx);
             let mut chosen = None;
@@ -785,6 +795,12 @@ fn compile_hypothesis(
     let mut used = BTreeSet::new();
     for a in &asts {
         idents(a, &mut used);
+    }
+    // Roles the hypothesis names: in its constraints or as parts of what it creates.
+    for c in &h.creates {
+        for p in &c.parts {
+            used.insert(p.value.clone());
+        }
     }
     let named_roles: Vec<usize> = tpl
         .roles
@@ -1209,9 +1225,8 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
         if h.variants.is_empty() {
             continue;
         }
-        let given_locs = given_locs(cl, *o);
         let mut gerrs = Vec::new();
-        let (ctx, base) = cl.context_for(h.template, &h.given, &mut gerrs, &given_locs);
+        let (ctx, base) = cl.context_for(h.template, &h.given, &mut gerrs);
         for (g, role) in gerrs {
             given_errs.push((*o, g, role));
         }
@@ -1386,14 +1401,6 @@ fn declared_span(cl: &CompiledLibrary, o: Owner) -> Loc {
         .and_then(|p| p.span.clone())
 }
 
-fn given_locs(cl: &CompiledLibrary, o: Owner) -> Vec<Loc> {
-    src_hyp(cl, o)
-        .given
-        .iter()
-        .map(|(_, l)| l.clone())
-        .collect()
-}
-
 fn given_span(cl: &CompiledLibrary, o: Owner, g: HypRef) -> Loc {
     let h = src_hyp(cl, o);
     h.given
@@ -1443,7 +1450,7 @@ fn full_sets(
     h: &CompiledHypothesis,
 ) -> Option<(Context, Vec<Instance>, Vec<Instance>)> {
     let mut e = Vec::new();
-    let (ctx, base) = cl.context_for(h.template, &h.given, &mut e, &[]);
+    let (ctx, base) = cl.context_for(h.template, &h.given, &mut e);
     if !e.is_empty() {
         return None;
     }
@@ -1722,7 +1729,8 @@ fn esc(s: &str) -> String {
     s.replace('\\', "\\\\").replace('"', "\\\"")
 }
 
-/// Check that an instance's constraints are finite at `x` (a helper for callers).
+/// Evaluate an instance into fresh buffers (allocates; a convenience for tests and
+/// tools, not for the filter loop, which calls [`Constraints::eval`]).
 pub fn eval_instance(inst: &Instance, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let mut res = vec![0.0; inst.len()];
     let mut jac = vec![0.0; inst.len() * x.len()];
