@@ -33,11 +33,17 @@ fn run(bytes: Vec<u8>) {
 
 fn mutate(text: &str, kind: u8, a: usize, b: usize) -> String {
     let lines: Vec<&str> = text.lines().collect();
+    if lines.is_empty() {
+        return text.to_string();
+    }
     match kind % 5 {
         4 => {
             // Swap the contents of two string literals: stays valid RON, exercises
             // name resolution, expressions and the analysis.
             let lits = library::span::scan_literals(text).strings;
+            if lits.is_empty() {
+                return text.to_string();
+            }
             let (i, j) = (a % lits.len(), b % lits.len());
             let (i, j) = (i.min(j), i.max(j));
             if i == j {
