@@ -134,6 +134,7 @@ impl std::fmt::Debug for Instance {
 }
 
 impl Instance {
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         name: String,
         hypothesis: String,
@@ -185,12 +186,6 @@ impl Instance {
             .map(|p| p.cc.pretty().to_string())
             .collect::<Vec<_>>()
             .join(" && ")
-    }
-
-    /// Residuals only.
-    pub fn residuals(&self, x: &[f64], res: &mut [f64]) {
-        let mut jac = vec![0.0; self.len * x.len()];
-        self.eval(x, res, &mut jac);
     }
 }
 
