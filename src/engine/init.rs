@@ -96,7 +96,8 @@ pub fn fit_vertex_face(
                 }
                 score = sc / samples.len() as f64;
                 // Unilateral (eqs. 5–7): every contact pushes on most samples.
-                positive = (0..=k).all(|i| phis.iter().filter(|f| f[i] > 0.0).count() * 4 > phis.len() * 3);
+                positive = (0..=k)
+                    .all(|i| phis.iter().filter(|f| f[i] > 0.0).count() * 4 > phis.len() * 3);
                 // (b) normal from the new contact's forces (in {w}).
                 let mut nsum = Vector3::zeros();
                 for (fs, phi) in samples.iter().zip(&phis) {

@@ -311,7 +311,11 @@ impl<'a> Engine<'a> {
             let ctx = self.context_with(cf, &sel.roles, &merges, &created);
             let _ = ctx_level;
             let h = self.hyp(sel.source);
-            if let Some(inst) = h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance) {
+            if let Some(inst) = h
+                .instantiate(&ctx)
+                .into_iter()
+                .find(|i| i.name == sel.instance)
+            {
                 merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
                 created.extend(creates_of(&inst));
             }
@@ -393,7 +397,11 @@ impl<'a> Engine<'a> {
         for sel in &cf.base {
             let ctx = self.context_with(cf, &sel.roles, &merges, &created);
             let h = self.hyp(sel.source);
-            if let Some(inst) = h.instantiate(&ctx).into_iter().find(|i| i.name == sel.instance) {
+            if let Some(inst) = h
+                .instantiate(&ctx)
+                .into_iter()
+                .find(|i| i.name == sel.instance)
+            {
                 merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
                 created.extend(creates_of(&inst));
                 out.push(inst);
@@ -427,7 +435,11 @@ impl<'a> Engine<'a> {
             _ => {
                 let second = project(info, &lift, &norm, &refs, &alt, &self.cfg.projection);
                 match (first, second) {
-                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence { b } else { a }),
+                    (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence {
+                        b
+                    } else {
+                        a
+                    }),
                     (Ok(a), Err(_)) => Ok(a),
                     (Err(_), Ok(b)) => Ok(b),
                     (Err(e), Err(_)) => Err(e),
@@ -497,7 +509,10 @@ impl<'a> Engine<'a> {
                         has_empty = true;
                     }
                     let sel = Selected {
-                        source: HypSource::Template(HypRef { template: t, index: i }),
+                        source: HypSource::Template(HypRef {
+                            template: t,
+                            index: i,
+                        }),
                         instance: inst.name.clone(),
                         roles: identity.clone(),
                     };
@@ -911,9 +926,9 @@ pub fn run(
             let (k0, snap) = ring
                 .pop_front()
                 .expect("ring holds m snapshots when SNIS fires");
-            for kk in k0..=k {
-                if labels[kk] != Label::Transient {
-                    labels[kk] = Label::Cf(usize::MAX);
+            for l in labels.iter_mut().take(k + 1).skip(k0) {
+                if *l != Label::Transient {
+                    *l = Label::Cf(usize::MAX);
                 }
             }
             deciding = Some((k, snap, Vec::new()));
@@ -1152,7 +1167,9 @@ fn decide(
         }
         let kinds = kinds_of(lib, c.cf.template);
         let post = c.cf.nmskf.posterior();
-        let Ok(info) = Information::from_posterior(&post) else { continue };
+        let Ok(info) = Information::from_posterior(&post) else {
+            continue;
+        };
         let Ok(pr) = project(
             &info,
             &CfLift::new(&kinds),
@@ -1196,7 +1213,19 @@ fn decide(
     if std::env::var("DBGE").is_ok() {
         for c in &cands {
             let phis: Vec<Vec<f64>> = c.infos.iter().take(3).map(|i| i.phi.clone()).collect();
-            eprintln!("det {det} cand {:?} rank {} stat {:.1} dof {} p {:.3e} phis {:?} nis {:?}", c.transition, c.rank, c.stat, c.dof, p_value(c.stat, c.dof), phis, c.infos.iter().map(|i| (i.nis*10.0).round()/10.0).collect::<Vec<_>>());
+            eprintln!(
+                "det {det} cand {:?} rank {} stat {:.1} dof {} p {:.3e} phis {:?} nis {:?}",
+                c.transition,
+                c.rank,
+                c.stat,
+                c.dof,
+                p_value(c.stat, c.dof),
+                phis,
+                c.infos
+                    .iter()
+                    .map(|i| (i.nis * 10.0).round() / 10.0)
+                    .collect::<Vec<_>>()
+            );
         }
     }
     let alpha = eng.cfg.snis_alpha;
@@ -1407,7 +1436,9 @@ fn new_contact_prior(
     if let Some(&ks) = buf.first() {
         let s = &samples[ks];
         let r = snap.nmskf.residual_wrench(s);
-        if let Some(x) = crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force) {
+        if let Some(x) =
+            crate::model::init::vertex_face_from_wrench(&r, &s.pose, eng.cfg.min_contact_force)
+        {
             starts_n.push(Vector3::new(x[3], x[4], x[5]));
             starts_p.push(Vector3::new(x[0], x[1], x[2]));
         }
@@ -1431,4 +1462,3 @@ fn new_contact_prior(
     let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);
     Some((x, cov))
 }
-
