@@ -35,12 +35,33 @@ pub struct Fit {
     pub score: f64,
 }
 
+/// Non-negative least squares for the wrench coordinates (unilateral contacts,
+/// eqs. 5–7), by the same active-set rule as the NMSKF.
 fn solve_phi(g: &DMatrix<f64>, w: &Vector6<f64>, wh: &Vector6<f64>) -> DVector<f64> {
-    let gw = DMatrix::from_fn(6, g.ncols(), |r, c| g[(r, c)] * wh[r]);
+    let k = g.ncols();
+    let mut active: Vec<usize> = (0..k).collect();
     let ww = DVector::from_fn(6, |r, _| w[r] * wh[r]);
-    let svd = gw.svd(true, true);
-    svd.solve(&ww, 1e-9)
-        .unwrap_or_else(|_| DVector::zeros(g.ncols()))
+    let mut out = DVector::zeros(k);
+    while !active.is_empty() {
+        let gw = DMatrix::from_fn(6, active.len(), |r, c| g[(r, active[c])] * wh[r]);
+        let sol = gw
+            .svd(true, true)
+            .solve(&ww, 1e-9)
+            .unwrap_or_else(|_| DVector::zeros(active.len()));
+        let (imin, vmin) = sol
+            .iter()
+            .enumerate()
+            .fold((0, f64::INFINITY), |a, (i, v)| if *v < a.1 { (i, *v) } else { a });
+        if vmin < 0.0 {
+            active.remove(imin);
+            continue;
+        }
+        for (c, &i) in active.iter().enumerate() {
+            out[i] = sol[c];
+        }
+        break;
+    }
+    out
 }
 
 fn new_base(p: &Vector3<f64>, n: &Vector3<f64>, s: &Sample) -> Vector6<f64> {
@@ -96,8 +117,7 @@ pub fn fit_vertex_face(
                 }
                 score = sc / samples.len() as f64;
                 // Unilateral (eqs. 5–7): every contact pushes on most samples.
-                positive = (0..=k)
-                    .all(|i| phis.iter().filter(|f| f[i] > 0.0).count() * 4 > phis.len() * 3);
+                positive = phis.iter().filter(|f| f[k] > 0.0).count() * 2 > phis.len();
                 // (b) normal from the new contact's forces (in {w}).
                 let mut nsum = Vector3::zeros();
                 for (fs, phi) in samples.iter().zip(&phis) {

@@ -491,6 +491,31 @@ impl<'a> Engine<'a> {
         let mut evidence = BTreeMap::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
         let mut best: Option<(f64, Choice, Projection)> = None;
+        // Keep the two most plausible primitive models (without reduction) and compare
+        // the reductions on top of those only.
+        if prims.len() > 2 {
+            let mut scored: Vec<(f64, usize)> = Vec::new();
+            for (j, prim) in prims.iter().enumerate() {
+                let mut cons: Vec<&Instance> = base.iter().collect();
+                if let Some((_, inst)) = prim {
+                    cons.push(inst);
+                }
+                if let Ok(p) = self.evaluate(cf, &info, &cons) {
+                    if let Some((_, inst)) = prim {
+                        evidence.insert(inst.name.clone(), p.log_evidence);
+                    }
+                    scored.push((p.log_evidence, j));
+                }
+            }
+            scored.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
+            let keep: Vec<usize> = scored.iter().take(2).map(|s| s.1).collect();
+            let mut j = 0;
+            prims.retain(|_| {
+                let k = keep.contains(&j);
+                j += 1;
+                k
+            });
+        }
         for prim in &prims {
             let mut m = bm.clone();
             let mut c = bc.clone();
@@ -847,12 +872,14 @@ pub fn run(
             }
             let (det, snap, buf) = (*det, snap.clone(), buf.clone());
             deciding = None;
-            // Close the old CF's record at its restored state.
-            let mut old = snap.clone();
-            eng.select_models(&mut old, det)?;
-            let rec = eng.record(&old);
-            let (chosen, kind_text) = decide(&mut eng, &old, &buf, samples, det)?;
+            let (chosen, kind_text) = decide(&mut eng, &snap, &buf, samples, det)?;
             let same = chosen.transition.is_none();
+            // Close the old CF's record at its restored state (a false alarm keeps it).
+            let mut old = snap.clone();
+            if !same {
+                eng.select_models(&mut old, det)?;
+            }
+            let rec = eng.record(&old);
             if same {
                 eng.decisions.push(DecisionReport {
                     sample: det,

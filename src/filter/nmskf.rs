@@ -329,38 +329,73 @@ impl Nmskf {
         if k == 0 {
             return (vec![], vec![], 0, DMatrix::identity(6, 6));
         }
-        let ggt = gw * gw.transpose();
+        // Unilateral contacts (eqs. 5–7): the wrench coordinates are found by
+        // non-negative least squares (active set: drop the most negative coordinate and
+        // solve again). Without it, two ECs along an edge can slide together — the span
+        // of their bases does not change — and explain any moment with large opposite
+        // coordinates; with it, a contact point must lie beyond every centre of pressure.
+        let mut active: Vec<usize> = (0..k).collect();
+        let mut phi = vec![0.0; k];
+        let mut std = vec![f64::MAX; k];
+        let wv = DVector::from_column_slice(ww.as_slice());
+        for _ in 0..=k {
+            if active.is_empty() {
+                break;
+            }
+            let ga = DMatrix::from_fn(6, active.len(), |r, c| gw[(r, active[c])]);
+            let svd = ga.svd(true, true);
+            let (u, vt) = match (svd.u.as_ref(), svd.v_t.as_ref()) {
+                (Some(u), Some(vt)) => (u, vt),
+                _ => break,
+            };
+            let smax = svd.singular_values.max();
+            let mut pa = DVector::zeros(active.len());
+            let mut var = DVector::zeros(active.len());
+            let utw = u.transpose() * &wv;
+            for j in 0..svd.singular_values.len() {
+                let sv = svd.singular_values[j];
+                let v = vt.row(j).transpose();
+                if sv > smax * self.cfg.rank_tol && sv > 0.0 {
+                    pa += &v * (utw[j] / sv);
+                    var += v.map(|e| e * e) / (sv * sv);
+                } else {
+                    var += v.map(|e| if e.abs() > 1e-12 { 1e12 } else { 0.0 });
+                }
+            }
+            let (imin, vmin) = pa
+                .iter()
+                .enumerate()
+                .fold((0, f64::INFINITY), |acc, (i, v)| if *v < acc.1 { (i, *v) } else { acc });
+            if vmin < 0.0 && active.len() > 1 {
+                active.remove(imin);
+                continue;
+            }
+            phi = vec![0.0; k];
+            std = vec![f64::MAX; k];
+            for (c, &i) in active.iter().enumerate() {
+                phi[i] = pa[c].max(0.0);
+                std[i] = var[c].sqrt();
+            }
+            if vmin < 0.0 {
+                active.clear();
+            }
+            break;
+        }
+        // The equations live on the complement of the span of the active bases.
+        let ga = DMatrix::from_fn(6, active.len(), |r, c| gw[(r, active[c])]);
+        let ggt = &ga * ga.transpose();
         let eig = SymmetricEigen::new(ggt);
         let max = eig.eigenvalues.max().max(0.0);
         let tol = max * self.cfg.rank_tol * self.cfg.rank_tol;
-        let null: Vec<usize> = (0..6).filter(|&i| eig.eigenvalues[i] <= tol).collect();
+        let null: Vec<usize> = (0..6)
+            .filter(|&i| active.is_empty() || eig.eigenvalues[i] <= tol)
+            .collect();
         let rank = 6 - null.len();
         let mut nmat = DMatrix::zeros(6, null.len());
         for (c, &i) in null.iter().enumerate() {
             nmat.column_mut(c).copy_from(&eig.eigenvectors.column(i));
         }
-        // φ̂ = (GᵀG)⁺ Gᵀ w via SVD of the whitened base.
-        let svd = gw.clone().svd(true, true);
-        let (u, vt) = match (svd.u.as_ref(), svd.v_t.as_ref()) {
-            (Some(u), Some(vt)) => (u, vt),
-            _ => return (vec![0.0; k], vec![f64::MAX; k], rank, nmat),
-        };
-        let smax = svd.singular_values.max();
-        let mut phi = DVector::zeros(k);
-        let mut var = DVector::zeros(k);
-        let utw = u.transpose() * DVector::from_column_slice(ww.as_slice());
-        for j in 0..svd.singular_values.len() {
-            let s = svd.singular_values[j];
-            let v = vt.row(j).transpose();
-            if s > smax * self.cfg.rank_tol && s > 0.0 {
-                phi += &v * (utw[j] / s);
-                var += v.map(|e| e * e) / (s * s);
-            } else {
-                var += v.map(|e| if e.abs() > 1e-12 { 1e12 } else { 0.0 });
-            }
-        }
-        let std = var.iter().map(|v| v.sqrt()).collect();
-        (phi.iter().copied().collect(), std, rank, nmat)
+        (phi, std, rank, nmat)
     }
 
     /// Process one sample: pose equations (2) of every EC and the wrench equation (9)
@@ -468,7 +503,9 @@ impl Nmskf {
         // Friction on one contact cannot exceed μ times the whole measured force.
         let f_total = sample.wrench.fixed_rows::<3>(0).norm();
         for i in 0..k {
-            let sig = self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs().min(f_total);
+            // |f_t| ≤ μ φ: half of it as the standard deviation of each tangential axis
+            // (a friction force spread over the disc of radius μ φ).
+            let sig = 0.5 * self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs().min(f_total);
             sz[(12 + 2 * i, 12 + 2 * i)] = sig * sig;
             sz[(13 + 2 * i, 13 + 2 * i)] = sig * sig;
         }
