@@ -1,6 +1,19 @@
 //! The `polyfeat` command line (clap derive). Subcommands: `check` (validate
-//! libraries, rustc-like or JSON diagnostics) and `graph` (the transition graph as
-//! text or Graphviz DOT). This is the only module that writes to stdout/stderr.
+//! libraries, rustc-like or JSON diagnostics), `graph` (the transition graph as
+//! text or Graphviz DOT), `run` (a demonstration in, a feature model out), `simulate`
+//! (write a simulator scenario) and `demo` (the paper's experiment, no files needed).
+//! This is the only module that writes to stdout/stderr.
+
+mod demo;
+mod pipeline;
+mod simulate;
+
+pub use demo::{fig5_table, DemoArgs, DEMO_SCENARIO};
+pub use pipeline::{
+    load_library as load_cli_library, min_samples, summary, CommandError, ModelFormatArg, RunArgs,
+    DEFAULT_LIBRARY, DEFAULT_LIBRARY_NAME, PROGRESS_MIN_SAMPLES,
+};
+pub use simulate::SimulateArgs;
 
 use crate::compile::{self, LoadFailure};
 use crate::diag::{Diagnostic, SourceFile};
@@ -15,8 +28,11 @@ use std::process::ExitCode;
 pub const EXIT_OK: u8 = 0;
 /// Exit code: the input has errors.
 pub const EXIT_ERRORS: u8 = 1;
-/// Exit code: the input could not be read (or a usage error).
+/// Exit code: the input could not be read or is invalid, an output cannot be written,
+/// or a usage error.
 pub const EXIT_UNREADABLE: u8 = 2;
+/// Exit code: the engine or the simulator failed on valid input.
+pub const EXIT_ENGINE: u8 = 3;
 
 /// Incremental polyhedral feature models from force-controlled demonstrations.
 #[derive(Debug, Parser)]
@@ -34,6 +50,12 @@ pub enum Command {
     Check(CheckArgs),
     /// Print the transition graph of a library.
     Graph(GraphArgs),
+    /// Build a feature model from a demonstration (exit 0 ok, 2 bad input, 3 engine failure).
+    Run(RunArgs),
+    /// Write a simulated demonstration (and its ground truth).
+    Simulate(SimulateArgs),
+    /// Simulate the paper's cube-in-corner experiment, run it, compare with Fig. 5.
+    Demo(DemoArgs),
 }
 
 /// Output format of `check`.
@@ -119,6 +141,9 @@ where
     match cli.command {
         Command::Check(a) => check(&a, out, err),
         Command::Graph(a) => graph(&a, out, err),
+        Command::Run(a) => pipeline::run(&a, out, err),
+        Command::Simulate(a) => simulate::run(&a, out, err),
+        Command::Demo(a) => demo::run(&a, out, err),
     }
 }
 

@@ -36,10 +36,13 @@
 //! | [`compile`] | II-F, IV | library → transition graph + compiled constraint sets |
 //! | [`engine`] | IV-C | the automatic pipeline: hypothesis bank over the graph |
 //! | [`sim`] | V | deterministic ground-truth simulator |
-//! | [`io`] | — | demonstration CSV, model output |
+//! | [`io`] | — | demonstration CSV, atomic writes |
+//! | [`output`] | V-D | model JSON/RON, force decomposition (eq. 30) and trace CSV |
+//! | [`compare`] | V, Fig. 5 | estimated vs true features, matched by contacts |
 //! | [`cli`] | — | the `polyfeat` command line |
 
 pub mod cli;
+pub mod compare;
 pub mod compile;
 pub mod diag;
 pub mod engine;
@@ -49,4 +52,5 @@ pub mod geometry;
 pub mod io;
 pub mod library;
 pub mod model;
+pub mod output;
 pub mod sim;

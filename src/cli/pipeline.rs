@@ -1,0 +1,479 @@
+//! `polyfeat run`: a demonstration in, a feature model out (IV-C, steps 1–5, with no
+//! manual input), plus the shared plumbing of `run`, `simulate` and `demo`: the
+//! embedded default library, the error type with its exit codes, warnings, the progress
+//! bar and the text summary.
+
+use super::{EXIT_ENGINE, EXIT_UNREADABLE};
+use crate::compile::{self, CompiledLibrary, LoadFailure};
+use crate::diag::{Diagnostic, SourceFile};
+use crate::engine::report::{ModelReport, RunOutput, SegmentKind};
+use crate::engine::{self, EngineConfig, EngineError};
+use crate::geometry::Sample;
+use crate::io::{self, IoError, IoWarning};
+use crate::library::LoadOptions;
+use crate::output::{self, ModelFormat, OutputError, OutputSet};
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// The shipped cube-in-corner library, embedded so that `run` and `demo` work from any
+/// directory.
+pub const DEFAULT_LIBRARY: &str = include_str!("../../library/polyhedral.ron");
+/// The name the embedded library's diagnostics are shown under.
+pub const DEFAULT_LIBRARY_NAME: &str = "library/polyhedral.ron (embedded)";
+/// Inputs with at least this many samples get a progress bar (when stderr is a
+/// terminal).
+pub const PROGRESS_MIN_SAMPLES: usize = 2000;
+
+/// Model file format given on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModelFormatArg {
+    /// JSON.
+    Json,
+    /// RON.
+    Ron,
+}
+
+/// Arguments of `run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Demonstration CSV (header t,x,y,z,qw,qx,qy,qz,fx,fy,fz,tx,ty,tz).
+    #[arg(value_name = "DEMO.csv")]
+    pub demo: PathBuf,
+    /// Hypothesis library (RON); default: the embedded library/polyhedral.ron.
+    #[arg(long, value_name = "LIBRARY")]
+    pub library: Option<PathBuf>,
+    /// Write the feature model here (`-` for stdout; the summary then goes to stderr).
+    #[arg(long, value_name = "MODEL")]
+    pub out: Option<PathBuf>,
+    /// Model format; default from the extension of --out (`.ron` → RON, else JSON).
+    #[arg(long, value_enum)]
+    pub format: Option<ModelFormatArg>,
+    /// Write the force decomposition (eq. 30) here, one row per sample.
+    #[arg(long, value_name = "PHI.csv")]
+    pub decomposition: Option<PathBuf>,
+    /// Write the consistency trace (NIS, SNIS, transient statistic) here.
+    #[arg(long, value_name = "TRACE.csv")]
+    pub trace: Option<PathBuf>,
+}
+
+/// Why a command failed. Every variant is shown with the file and position it is
+/// about and maps to an exit code ([`CommandError::exit_code`]).
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    /// A file could not be read or written, or its content is invalid.
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// The library could not be read.
+    #[error("cannot load library `{file}`")]
+    LibraryUnreadable {
+        /// The file as given.
+        file: String,
+        /// Its diagnostic.
+        diagnostic: Box<Diagnostic>,
+    },
+    /// The library fails `polyfeat check`.
+    #[error("library `{}` fails `polyfeat check` ({} error(s)); fix it, or run `polyfeat check {}` for the same report", .file.name, .diagnostics.iter().filter(|d| d.is_error()).count(), .file.name)]
+    LibraryInvalid {
+        /// Its source.
+        file: Box<SourceFile>,
+        /// Its diagnostics.
+        diagnostics: Vec<Diagnostic>,
+    },
+    /// The pipeline failed.
+    #[error("the pipeline failed on `{}`: {source}", demo.display())]
+    Engine {
+        /// The demonstration.
+        demo: PathBuf,
+        /// The engine's error.
+        source: EngineError,
+    },
+    /// An output could not be formatted.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// `simulate` was given an unknown scenario.
+    #[error("unknown scenario `{name}`{}; `polyfeat simulate --list` lists them", suggestion.as_ref().map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default())]
+    UnknownScenario {
+        /// The name given.
+        name: String,
+        /// The closest known name.
+        suggestion: Option<String>,
+    },
+    /// `simulate` was called without a scenario or an output.
+    #[error(
+        "missing `{0}`: `polyfeat simulate --scenario NAME --seed S --out DEMO.csv` (or `--list`)"
+    )]
+    MissingArgument(&'static str),
+    /// The simulator failed.
+    #[error("the simulator failed on scenario `{scenario}`: {source}")]
+    Sim {
+        /// Scenario name.
+        scenario: String,
+        /// The simulator's error.
+        source: crate::sim::SimError,
+    },
+    /// The output directory of `demo` could not be created.
+    #[error("cannot create the directory `{}`: {source}", dir.display())]
+    CreateDir {
+        /// The directory.
+        dir: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+impl CommandError {
+    /// The process exit code: 2 for bad input or an unwritable output, 3 when the
+    /// engine or the simulator fails on valid input.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CommandError::Engine { .. } | CommandError::Sim { .. } => EXIT_ENGINE,
+            _ => EXIT_UNREADABLE,
+        }
+    }
+
+    /// Show the error on `err`, with the library diagnostics where there are some.
+    pub fn report(&self, err: &mut dyn Write) -> std::io::Result<()> {
+        match self {
+            CommandError::LibraryUnreadable { diagnostic, .. } => {
+                writeln!(err, "{}", diagnostic.render(None))?;
+            }
+            CommandError::LibraryInvalid { file, diagnostics } => {
+                for d in diagnostics {
+                    writeln!(err, "{}", d.render(Some(file)))?;
+                }
+            }
+            _ => {}
+        }
+        writeln!(err, "error: {self}")
+    }
+
+    /// Report and turn into an exit code.
+    pub fn finish(self, err: &mut dyn Write) -> Result<ExitCode, super::CliError> {
+        self.report(err)?;
+        Ok(ExitCode::from(self.exit_code()))
+    }
+}
+
+/// Load `path`, or the embedded default library when `None`.
+pub fn load_library(path: Option<&Path>) -> Result<CompiledLibrary, CommandError> {
+    let opts = LoadOptions::default();
+    let res = match path {
+        Some(p) => compile::load_library(p, &opts),
+        None => compile::load_library_source(
+            SourceFile::new(DEFAULT_LIBRARY_NAME, DEFAULT_LIBRARY),
+            &opts,
+        ),
+    };
+    let shown = path
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| DEFAULT_LIBRARY_NAME.to_string());
+    res.map_err(|e| match e {
+        LoadFailure::Unreadable(e) => CommandError::LibraryUnreadable {
+            diagnostic: Box::new(e.diagnostic(&shown)),
+            file: shown,
+        },
+        LoadFailure::Invalid { file, diagnostics } => CommandError::LibraryInvalid {
+            file: Box::new(file),
+            diagnostics,
+        },
+    })
+}
+
+/// The fewest samples a demonstration must have: one full SNIS window and one full
+/// transient window.
+pub fn min_samples(cfg: &EngineConfig) -> usize {
+    (cfg.snis_window + cfg.transient_window).max(2)
+}
+
+/// Show the reader's warnings.
+pub fn show_warnings(err: &mut dyn Write, warnings: &[IoWarning]) -> std::io::Result<()> {
+    for w in warnings {
+        writeln!(err, "warning: {w}")?;
+    }
+    Ok(())
+}
+
+/// Run the engine, with a progress bar on stderr for long inputs when stderr is a
+/// terminal.
+pub fn run_engine(
+    lib: &CompiledLibrary,
+    cfg: &EngineConfig,
+    samples: &[Sample],
+    demo: &Path,
+) -> Result<RunOutput, CommandError> {
+    use std::io::IsTerminal;
+    let bar =
+        (samples.len() >= PROGRESS_MIN_SAMPLES && std::io::stderr().is_terminal()).then(|| {
+            let pb = indicatif::ProgressBar::with_draw_target(
+                Some(samples.len() as u64),
+                indicatif::ProgressDrawTarget::stderr(),
+            );
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{spinner} {bar:40} {pos}/{len} samples ({elapsed}, ~{eta} left)",
+            ) {
+                pb.set_style(style);
+            }
+            pb
+        });
+    let mut tick = |k: usize| {
+        if let Some(pb) = &bar {
+            pb.set_position(k as u64);
+        }
+    };
+    let res = engine::run(lib, cfg, samples, &mut tick);
+    if let Some(pb) = &bar {
+        pb.finish_and_clear();
+    }
+    res.map_err(|source| CommandError::Engine {
+        demo: demo.to_path_buf(),
+        source,
+    })
+}
+
+/// Add the requested outputs of one run to `set`.
+pub fn stage_outputs(
+    set: &mut OutputSet,
+    out: &RunOutput,
+    model: Option<(&Path, ModelFormat)>,
+    decomposition: Option<&Path>,
+    trace: Option<&Path>,
+) -> Result<(), CommandError> {
+    if let Some((p, f)) = model {
+        set.add(p, output::model_document(&out.model, f)?);
+    }
+    if let Some(p) = decomposition {
+        set.add(p, output::decomposition_csv(&out.decomposition));
+    }
+    if let Some(p) = trace {
+        set.add(p, output::trace_csv(&out.trace));
+    }
+    Ok(())
+}
+
+fn mm(x: f64) -> String {
+    format!("{:.2}", x * 1000.0)
+}
+
+fn two_sigma(cov: &[Vec<f64>], i: usize) -> f64 {
+    cov.get(i)
+        .and_then(|r| r.get(i))
+        .map(|v| 2.0 * v.max(0.0).sqrt())
+        .unwrap_or(f64::NAN)
+}
+
+/// The segment table: CF sequence with sample ranges, selected hypothesis and
+/// parameter count (columns sized to their content).
+pub fn segment_table(model: &ModelReport) -> String {
+    let rows: Vec<[String; 6]> = model
+        .segments
+        .iter()
+        .map(|seg| {
+            let kind = match seg.kind {
+                SegmentKind::Free => "free",
+                SegmentKind::Contact => "contact",
+                SegmentKind::Transient => "transient",
+            };
+            let contacts: Vec<String> = seg
+                .contacts
+                .iter()
+                .map(|c| format!("{}({}, {})", c.ty, c.vertex, c.face))
+                .collect();
+            let hyp = if seg.hypothesis.is_empty() {
+                "-".to_string()
+            } else {
+                seg.hypothesis.clone()
+            };
+            [
+                format!("{}-{}", seg.start, seg.end),
+                kind.to_string(),
+                seg.formation.clone(),
+                seg.parameters.to_string(),
+                contacts.join(" "),
+                hyp,
+            ]
+        })
+        .collect();
+    let head = [
+        "samples",
+        "kind",
+        "formation",
+        "params",
+        "contacts",
+        "hypothesis",
+    ];
+    let mut w = head.map(|h| h.chars().count());
+    for r in &rows {
+        for (i, c) in r.iter().enumerate() {
+            w[i] = w[i].max(c.chars().count());
+        }
+    }
+    let mut s = String::new();
+    let line = |s: &mut String, r: [&str; 6]| {
+        let _ = writeln!(
+            s,
+            "  {:>w0$}  {:<w1$}  {:<w2$}  {:>w3$}  {:<w4$}  {}",
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            r[4],
+            r[5],
+            w0 = w[0],
+            w1 = w[1],
+            w2 = w[2],
+            w3 = w[3],
+            w4 = w[4]
+        );
+    };
+    line(&mut s, head);
+    for r in &rows {
+        line(&mut s, [&r[0], &r[1], &r[2], &r[3], &r[4], &r[5]]);
+    }
+    s
+}
+
+/// The final features with their 2σ (lengths in mm).
+pub fn feature_table(model: &ModelReport) -> String {
+    let mut s = String::new();
+    for f in &model.environment_faces {
+        let _ = writeln!(
+            s,
+            "  {:<4} face   n = ({:.5} ±{:.5}, {:.5} ±{:.5}, {:.5} ±{:.5})  d = {} ±{} mm",
+            f.id,
+            f.normal[0],
+            two_sigma(&f.covariance, 0),
+            f.normal[1],
+            two_sigma(&f.covariance, 1),
+            f.normal[2],
+            two_sigma(&f.covariance, 2),
+            mm(f.offset),
+            mm(two_sigma(&f.covariance, 3)),
+        );
+    }
+    for v in &model.object_vertices {
+        let _ = writeln!(
+            s,
+            "  {:<4} vertex p = ({} ±{}, {} ±{}, {} ±{}) mm",
+            v.id,
+            mm(v.position[0]),
+            mm(two_sigma(&v.covariance, 0)),
+            mm(v.position[1]),
+            mm(two_sigma(&v.covariance, 1)),
+            mm(v.position[2]),
+            mm(two_sigma(&v.covariance, 2)),
+        );
+    }
+    for e in &model.object_edges {
+        let _ = writeln!(
+            s,
+            "  {:<4} edge   {}–{}  direction ({:.4}, {:.4}, {:.4})",
+            e.id, e.vertices[0], e.vertices[1], e.direction[0], e.direction[1], e.direction[2]
+        );
+    }
+    for f in &model.object_faces {
+        let _ = writeln!(
+            s,
+            "  {:<4} object face through {}  n = ({:.4}, {:.4}, {:.4})  d = {} mm",
+            f.id,
+            f.vertices.join(", "),
+            f.normal[0],
+            f.normal[1],
+            f.normal[2],
+            mm(f.offset)
+        );
+    }
+    s
+}
+
+/// The summary `run` prints.
+pub fn summary(model: &ModelReport, demo: &Path) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: {} samples, library `{}`",
+        demo.display(),
+        model.samples,
+        model.library
+    );
+    let _ = writeln!(s, "contact formations:");
+    s.push_str(&segment_table(model));
+    let count = |w: &str| model.decisions.iter().filter(|d| d.what == w).count();
+    let _ = writeln!(
+        s,
+        "decisions: {} transition(s), {} false alarm(s), {} switch(es)",
+        count("transition"),
+        count("false-alarm"),
+        count("switch")
+    );
+    let _ = writeln!(
+        s,
+        "final features (±2σ; faces in {{w}}, vertices in {{g}}):"
+    );
+    s.push_str(&feature_table(model));
+    s
+}
+
+/// `polyfeat run`.
+pub fn run(
+    a: &RunArgs,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<ExitCode, super::CliError> {
+    match run_inner(a, out, err) {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) => e.finish(err),
+    }
+}
+
+fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CommandError> {
+    let to_stdout = a.out.as_deref() == Some(Path::new("-"));
+    let model_path = a.out.as_deref().filter(|_| !to_stdout);
+    // Fail on an unwritable output before doing any work.
+    for p in [model_path, a.decomposition.as_deref(), a.trace.as_deref()]
+        .into_iter()
+        .flatten()
+    {
+        output::check_writable(p)?;
+    }
+    let format = match (a.format, a.out.as_deref()) {
+        (Some(ModelFormatArg::Json), _) => ModelFormat::Json,
+        (Some(ModelFormatArg::Ron), _) => ModelFormat::Ron,
+        (None, Some(p)) => ModelFormat::from_path(p),
+        (None, None) => ModelFormat::Json,
+    };
+    let lib = load_library(a.library.as_deref())?;
+    let cfg = EngineConfig::from_library(&lib);
+    let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
+    show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {
+        path: "<stderr>".into(),
+        source: e,
+    })?;
+    let res = run_engine(&lib, &cfg, &demo.samples, &a.demo)?;
+    let mut set = OutputSet::new();
+    stage_outputs(
+        &mut set,
+        &res,
+        model_path.map(|p| (p, format)),
+        a.decomposition.as_deref(),
+        a.trace.as_deref(),
+    )?;
+    let written: Vec<String> = set.paths().map(|p| p.display().to_string()).collect();
+    set.commit()?;
+    let text = summary(&res.model, &a.demo);
+    let stdio = |e: std::io::Error| IoError::Write {
+        path: "<stdout>".into(),
+        source: e,
+    };
+    if to_stdout {
+        write!(out, "{}", output::model_document(&res.model, format)?).map_err(stdio)?;
+        write!(err, "{text}").map_err(stdio)?;
+    } else {
+        write!(out, "{text}").map_err(stdio)?;
+        for w in written {
+            writeln!(out, "wrote {w}").map_err(stdio)?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,299 @@
+//! Comparing an estimated feature model with a simulator's ground truth, and the table
+//! of the paper's Fig. 5.
+//!
+//! The engine names features in the order it creates them (`v1`, `f1`, …) and names the
+//! features after reduction (a vertex merged into an existing one carries the existing
+//! one's name), while the simulator names the true vertices and faces of its object and
+//! environment. The two namings are matched **by contacts**: over the samples of each
+//! true contact segment, the estimated segment that covers most of them is taken, and a
+//! true contact `(v, f)` is paired with the estimated contact `(v̂, f̂)` when it is the
+//! only estimated contact of that segment consistent with the pairs already made. This
+//! is repeated until nothing changes. A true feature whose estimated counterpart is
+//! already paired with another true feature (a wrong merge) stays unmatched.
+
+use crate::engine::report::{ModelReport, SegmentKind as EstKind, SegmentReport};
+use crate::sim::{SegmentKind as TruthKind, Truth};
+use std::collections::BTreeMap;
+
+/// True feature id → estimated feature id, for vertices and for faces.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct FeatureMatch {
+    /// True vertex id → estimated vertex id.
+    pub vertices: BTreeMap<String, String>,
+    /// True environment face id → estimated face id.
+    pub faces: BTreeMap<String, String>,
+}
+
+fn bind(map: &mut BTreeMap<String, String>, truth: &str, est: &str) {
+    if !map.contains_key(truth) && !map.values().any(|v| v == est) {
+        map.insert(truth.to_string(), est.to_string());
+    }
+}
+
+fn consistent(map: &BTreeMap<String, String>, truth: &str, est: &str) -> bool {
+    match map.get(truth) {
+        Some(e) => e == est,
+        None => !map.values().any(|v| v == est),
+    }
+}
+
+/// Match the estimated features of `model` to the true features of `truth` by their
+/// contacts (see the module docs).
+pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
+    // (true contacts, estimated contacts) per true contact segment.
+    let mut pairs: Vec<(Vec<(&str, &str)>, Vec<(&str, &str)>)> = Vec::new();
+    for ts in truth
+        .segments
+        .iter()
+        .filter(|s| s.kind == TruthKind::Contact)
+    {
+        let best = model
+            .segments
+            .iter()
+            .filter(|s| s.kind == EstKind::Contact)
+            .map(|s| {
+                let lo = s.start.max(ts.start);
+                let hi = s.end.min(ts.end);
+                (if hi >= lo { hi - lo + 1 } else { 0 }, s)
+            })
+            .filter(|(n, _)| *n > 0)
+            .max_by_key(|(n, s)| (*n, std::cmp::Reverse(s.start)));
+        if let Some((_, es)) = best {
+            pairs.push((
+                ts.contacts
+                    .iter()
+                    .map(|c| (c.vertex.as_str(), c.face.as_str()))
+                    .collect(),
+                es.contacts
+                    .iter()
+                    .map(|c| (c.vertex.as_str(), c.face.as_str()))
+                    .collect(),
+            ));
+        }
+    }
+    let mut m = FeatureMatch::default();
+    loop {
+        let before = (m.vertices.len(), m.faces.len());
+        for (tc, ec) in &pairs {
+            for &(tv, tf) in tc {
+                if m.vertices.contains_key(tv) && m.faces.contains_key(tf) {
+                    continue;
+                }
+                let cands: Vec<&(&str, &str)> = ec
+                    .iter()
+                    .filter(|(ev, ef)| {
+                        consistent(&m.vertices, tv, ev) && consistent(&m.faces, tf, ef)
+                    })
+                    .collect();
+                if let [(ev, ef)] = cands.as_slice() {
+                    bind(&mut m.vertices, tv, ev);
+                    bind(&mut m.faces, tf, ef);
+                }
+            }
+        }
+        if (m.vertices.len(), m.faces.len()) == before {
+            break;
+        }
+    }
+    m
+}
+
+/// The paper's Fig. 5 table: parameter, real value, estimate, 2σ (lengths in mm, as
+/// the paper prints them).
+pub const PAPER_FIG5: [(&str, f64, f64, f64); 12] = [
+    ("a1", 0.0, 0.0024, 0.0017),
+    ("b1", 0.0, 0.0040, 0.00008),
+    ("c1", 1.0, 1.0, 0.00006),
+    ("d1", 680.0, 684.2, 6.5211),
+    ("px1", 125.0, 130.136, 1.3551),
+    ("py1", 125.0, 126.4425, 1.1649),
+    ("pz1", 315.0, 317.9342, 6.3659),
+    ("a2", -1.0, -0.9991, 0.00007),
+    ("b2", 0.0, 0.0372, 0.0035),
+    ("c2", 0.0, 0.0394, 0.0224),
+    ("d2", -1000.0, -1041.2, 19.0577),
+    ("px2", -125.0, -123.1753, 1.2260),
+];
+
+/// One row of the Fig. 5 comparison.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fig5Row {
+    /// Parameter name as in the paper (`a1`, `d1`, `px1`, `px2` …).
+    pub parameter: &'static str,
+    /// Whether the value is a length printed in mm.
+    pub mm: bool,
+    /// Which true feature it is a parameter of (`f1`, `v1`, …: the simulator's id).
+    pub feature: String,
+    /// Which estimated feature it was matched to, if any.
+    pub estimated_feature: Option<String>,
+    /// True value (mm for lengths).
+    pub truth: f64,
+    /// Our estimate (mm for lengths), if the feature was matched.
+    pub estimate: Option<f64>,
+    /// Our 2σ (mm for lengths), if the feature was matched.
+    pub two_sigma: Option<f64>,
+    /// The paper's real value.
+    pub paper_truth: f64,
+    /// The paper's estimate.
+    pub paper_estimate: f64,
+    /// The paper's 2σ.
+    pub paper_two_sigma: f64,
+}
+
+impl Fig5Row {
+    /// `|estimate − truth|`, if estimated.
+    pub fn error(&self) -> Option<f64> {
+        self.estimate.map(|e| (e - self.truth).abs())
+    }
+
+    /// The paper's `|estimate − real value|`.
+    pub fn paper_error(&self) -> f64 {
+        (self.paper_estimate - self.paper_truth).abs()
+    }
+}
+
+/// The features the rows of Fig. 5 refer to, found from the true contacts:
+/// `f1` the face of the first contact, `v1` its vertex, `f2` the second distinct face
+/// to be touched, and the vertex of `px2` the first vertex to touch `f2` (the paper's
+/// fourth v-f contact, Fig. 6 E4). `None` if the truth has no such contact.
+pub fn fig5_features(truth: &Truth) -> (Option<(String, String)>, Option<(String, String)>) {
+    let mut first: Option<(String, String)> = None;
+    let mut second: Option<(String, String)> = None;
+    for s in truth
+        .segments
+        .iter()
+        .filter(|s| s.kind == TruthKind::Contact)
+    {
+        for c in &s.contacts {
+            match &first {
+                None => first = Some((c.vertex.clone(), c.face.clone())),
+                Some((_, f1)) if second.is_none() && &c.face != f1 => {
+                    second = Some((c.vertex.clone(), c.face.clone()))
+                }
+                _ => {}
+            }
+        }
+    }
+    (first, second)
+}
+
+/// The Fig. 5 comparison: for each parameter of the paper's table, the true value from
+/// `truth`, our final estimate from `model` (matched by contacts, [`match_features`])
+/// and its 2σ, beside the paper's numbers.
+pub fn fig5_rows(model: &ModelReport, truth: &Truth) -> Vec<Fig5Row> {
+    let m = match_features(model, truth);
+    let (first, second) = fig5_features(truth);
+    let mut rows = Vec::with_capacity(PAPER_FIG5.len());
+    for (i, &(name, pt, pe, p2)) in PAPER_FIG5.iter().enumerate() {
+        // Which feature and which component.
+        let (pair, is_face, comp) = match i {
+            0..=3 => (&first, true, i),
+            4..=6 => (&first, false, i - 4),
+            7..=10 => (&second, true, i - 7),
+            _ => (&second, false, 0),
+        };
+        let mm = (is_face && comp == 3) || !is_face;
+        let scale = if mm { 1000.0 } else { 1.0 };
+        let Some((tv, tf)) = pair else {
+            continue;
+        };
+        let (feature, truth_value, est) = if is_face {
+            let t = truth.face(tf);
+            let tval = t.map(|f| if comp == 3 { f.offset } else { f.normal[comp] });
+            let est = m.faces.get(tf).and_then(|id| {
+                model
+                    .environment_faces
+                    .iter()
+                    .find(|f| &f.id == id)
+                    .map(|f| {
+                        let v = if comp == 3 { f.offset } else { f.normal[comp] };
+                        let var = f
+                            .covariance
+                            .get(comp)
+                            .and_then(|r| r.get(comp))
+                            .copied()
+                            .unwrap_or(f64::NAN);
+                        (id.clone(), v, 2.0 * var.max(0.0).sqrt())
+                    })
+            });
+            (tf.clone(), tval, est)
+        } else {
+            let t = truth.vertex(tv);
+            let tval = t.map(|v| v.position[comp]);
+            let est = m.vertices.get(tv).and_then(|id| {
+                model.object_vertices.iter().find(|v| &v.id == id).map(|v| {
+                    let var = v
+                        .covariance
+                        .get(comp)
+                        .and_then(|r| r.get(comp))
+                        .copied()
+                        .unwrap_or(f64::NAN);
+                    (id.clone(), v.position[comp], 2.0 * var.max(0.0).sqrt())
+                })
+            });
+            (tv.clone(), tval, est)
+        };
+        let Some(truth_value) = truth_value else {
+            continue;
+        };
+        rows.push(Fig5Row {
+            parameter: name,
+            mm,
+            feature,
+            estimated_feature: est.as_ref().map(|e| e.0.clone()),
+            truth: truth_value * scale,
+            estimate: est.as_ref().map(|e| e.1 * scale),
+            two_sigma: est.as_ref().map(|e| e.2 * scale),
+            paper_truth: pt,
+            paper_estimate: pe,
+            paper_two_sigma: p2,
+        });
+    }
+    rows
+}
+
+/// How one true transition was seen: the first segment boundary of the model at or
+/// after it (before the next true transition), and the first contact segment in that
+/// window with as many contacts as the truth (the CF recognised).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TransitionSeen {
+    /// First sample of the new true contact set.
+    pub truth: usize,
+    /// First model boundary in `[truth, next true transition)`.
+    pub detected: Option<usize>,
+    /// First contact segment in that window with the true number of contacts.
+    pub recognised: Option<usize>,
+}
+
+/// [`TransitionSeen`] for every true transition.
+pub fn transitions_seen(model: &ModelReport, truth: &Truth) -> Vec<TransitionSeen> {
+    let trans = truth.transitions();
+    trans
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| {
+            let next = trans.get(i + 1).copied().unwrap_or(usize::MAX);
+            let n_true = truth.segment_at(t).map(|s| s.contacts.len()).unwrap_or(0);
+            let window = |s: &&SegmentReport| s.start >= t && s.start < next;
+            TransitionSeen {
+                truth: t,
+                detected: model
+                    .segments
+                    .iter()
+                    .skip(1)
+                    .filter(window)
+                    .map(|s| s.start)
+                    .next(),
+                recognised: model
+                    .segments
+                    .iter()
+                    .filter(window)
+                    .find(|s| {
+                        let contact = s.kind == EstKind::Contact || n_true == 0;
+                        contact && s.contacts.len() == n_true
+                    })
+                    .map(|s| s.start),
+            }
+        })
+        .collect()
+}
