@@ -7,8 +7,9 @@
 //! environment. The two namings are matched **by contacts**: over the samples of each
 //! true contact segment, the estimated segment that covers most of them is taken, and a
 //! true contact `(v, f)` is paired with the estimated contact `(v̂, f̂)` when it is the
-//! only estimated contact of that segment consistent with the pairs already made. This
-//! is repeated until nothing changes. A true feature whose estimated counterpart is
+//! only estimated contact of that segment consistent with the pairs already made, and
+//! no other unpaired true contact could take it; the contacts gained at a transition
+//! are paired first. This is repeated until nothing changes. A true feature whose estimated counterpart is
 //! already paired with another true feature (a wrong merge) stays unmatched.
 
 use crate::engine::report::{ModelReport, SegmentKind as EstKind, SegmentReport};
@@ -37,11 +38,65 @@ fn consistent(map: &BTreeMap<String, String>, truth: &str, est: &str) -> bool {
     }
 }
 
+type Pairs<'a> = Vec<(&'a str, &'a str)>;
+
+/// `a − b` as multisets.
+fn minus<'a>(a: &Pairs<'a>, b: &Pairs<'a>) -> Pairs<'a> {
+    let mut rest = b.clone();
+    a.iter()
+        .filter(|c| match rest.iter().position(|r| r == *c) {
+            Some(i) => {
+                rest.swap_remove(i);
+                false
+            }
+            None => true,
+        })
+        .copied()
+        .collect()
+}
+
+/// Pair the unmatched true contacts of `tc` with the estimated contacts of `ec` where
+/// the pairing is unique both ways; returns whether anything was bound.
+fn bind_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
+    let open: Vec<(&str, &str)> = tc
+        .iter()
+        .filter(|(tv, tf)| !(m.vertices.contains_key(*tv) && m.faces.contains_key(*tf)))
+        .copied()
+        .collect();
+    let cands: Vec<Vec<(&str, &str)>> = open
+        .iter()
+        .map(|(tv, tf)| {
+            let mut c: Vec<(&str, &str)> = ec
+                .iter()
+                .filter(|(ev, ef)| consistent(&m.vertices, tv, ev) && consistent(&m.faces, tf, ef))
+                .copied()
+                .collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        })
+        .collect();
+    let mut bound = false;
+    for (i, (tv, tf)) in open.iter().enumerate() {
+        if let [e] = cands[i].as_slice() {
+            let claimed = cands.iter().filter(|c| c.contains(e)).count();
+            if claimed == 1 {
+                bind(&mut m.vertices, tv, e.0);
+                bind(&mut m.faces, tf, e.1);
+                bound = true;
+            }
+        }
+    }
+    bound
+}
+
 /// Match the estimated features of `model` to the true features of `truth` by their
-/// contacts (see the module docs).
+/// contacts (see the module docs). The contacts gained at each true transition are
+/// paired first with those gained in the model, then whole contact sets; a pairing is
+/// made only where it is unique both ways.
 pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
     // (true contacts, estimated contacts) per true contact segment.
-    let mut pairs: Vec<(Vec<(&str, &str)>, Vec<(&str, &str)>)> = Vec::new();
+    let mut pairs: Vec<(Pairs<'_>, Pairs<'_>)> = Vec::new();
     for ts in truth
         .segments
         .iter()
@@ -71,27 +126,28 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
             ));
         }
     }
+    // The contacts each segment gains over the previous one.
+    let empty: (Pairs<'_>, Pairs<'_>) = (Vec::new(), Vec::new());
+    let gained: Vec<(Pairs<'_>, Pairs<'_>)> = pairs
+        .iter()
+        .enumerate()
+        .map(|(k, (t, e))| {
+            let prev = if k == 0 { &empty } else { &pairs[k - 1] };
+            (minus(t, &prev.0), minus(e, &prev.1))
+        })
+        .collect();
     let mut m = FeatureMatch::default();
     loop {
-        let before = (m.vertices.len(), m.faces.len());
-        for (tc, ec) in &pairs {
-            for &(tv, tf) in tc {
-                if m.vertices.contains_key(tv) && m.faces.contains_key(tf) {
-                    continue;
-                }
-                let cands: Vec<&(&str, &str)> = ec
-                    .iter()
-                    .filter(|(ev, ef)| {
-                        consistent(&m.vertices, tv, ev) && consistent(&m.faces, tf, ef)
-                    })
-                    .collect();
-                if let [(ev, ef)] = cands.as_slice() {
-                    bind(&mut m.vertices, tv, ev);
-                    bind(&mut m.faces, tf, ef);
-                }
+        let mut changed = false;
+        for (t, e) in &gained {
+            changed |= bind_unique(&mut m, t, e);
+        }
+        if !changed {
+            for (t, e) in &pairs {
+                changed |= bind_unique(&mut m, t, e);
             }
         }
-        if (m.vertices.len(), m.faces.len()) == before {
+        if !changed {
             break;
         }
     }
