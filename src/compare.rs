@@ -9,8 +9,9 @@
 //! true contact `(v, f)` is paired with the estimated contact `(v̂, f̂)` when it is the
 //! only estimated contact of that segment consistent with the pairs already made, and
 //! no other unpaired true contact could take it; the contacts gained at a transition
-//! are paired first. This is repeated until nothing changes. A true feature whose estimated counterpart is
-//! already paired with another true feature (a wrong merge) stays unmatched.
+//! are paired first. This is repeated until nothing changes. A true feature whose
+//! estimated counterpart is already paired with another true feature (a wrong merge)
+//! stays unmatched.
 
 use crate::engine::report::{ModelReport, SegmentKind as EstKind, SegmentReport};
 use crate::sim::{SegmentKind as TruthKind, Truth};
@@ -208,13 +209,16 @@ impl Fig5Row {
     }
 }
 
+/// A contact's (vertex id, face id).
+pub type ContactIds = (String, String);
+
 /// The features the rows of Fig. 5 refer to, found from the true contacts:
 /// `f1` the face of the first contact, `v1` its vertex, `f2` the second distinct face
 /// to be touched, and the vertex of `px2` the first vertex to touch `f2` (the paper's
 /// fourth v-f contact, Fig. 6 E4). `None` if the truth has no such contact.
-pub fn fig5_features(truth: &Truth) -> (Option<(String, String)>, Option<(String, String)>) {
-    let mut first: Option<(String, String)> = None;
-    let mut second: Option<(String, String)> = None;
+pub fn fig5_features(truth: &Truth) -> (Option<ContactIds>, Option<ContactIds>) {
+    let mut first: Option<ContactIds> = None;
+    let mut second: Option<ContactIds> = None;
     for s in truth
         .segments
         .iter()
@@ -248,7 +252,7 @@ pub fn fig5_rows(model: &ModelReport, truth: &Truth) -> Vec<Fig5Row> {
             7..=10 => (&second, true, i - 7),
             _ => (&second, false, 0),
         };
-        let mm = (is_face && comp == 3) || !is_face;
+        let mm = !is_face || comp == 3;
         let scale = if mm { 1000.0 } else { 1.0 };
         let Some((tv, tf)) = pair else {
             continue;

@@ -244,12 +244,12 @@ fn missing_demonstration_file() {
 #[test]
 fn unwritable_output_path_writes_nothing() {
     // Parent directory missing, for each of the three outputs in turn.
-    for i in 0..3 {
+    for (i, target) in OUTS.iter().enumerate() {
         let dir = tmp();
         std::fs::write(dir.path().join("demo.csv"), good()).unwrap();
         let mut args = vec!["run", "demo.csv"];
         let names = ["--out", "--decomposition", "--trace"];
-        let bad = format!("missing_dir/{}", OUTS[i]);
+        let bad = format!("missing_dir/{target}");
         for (j, f) in names.iter().enumerate() {
             args.push(f);
             args.push(if j == i { bad.as_str() } else { OUTS[j] });

@@ -114,11 +114,11 @@ struct Decision {
 
 fn check_cov(c: &[Vec<f64>], n: usize, what: &str) {
     assert_eq!(c.len(), n, "{what}: covariance rows");
-    for i in 0..n {
-        assert_eq!(c[i].len(), n, "{what}: covariance row {i}");
-        assert!(c[i][i] >= 0.0, "{what}: negative variance");
-        for j in 0..n {
-            let (a, b) = (c[i][j], c[j][i]);
+    for (i, row) in c.iter().enumerate() {
+        assert_eq!(row.len(), n, "{what}: covariance row {i}");
+        assert!(row[i] >= 0.0, "{what}: negative variance");
+        for (j, &a) in row.iter().enumerate() {
+            let b = c[j][i];
             assert!(
                 (a - b).abs() <= 1e-9 * (a.abs() + b.abs()) + 1e-300,
                 "{what}: covariance not symmetric at ({i},{j})"

@@ -1,0 +1,39 @@
+//! The whole pipeline (`engine::run`, every hypothesis test included) on the simulated
+//! `cube_in_corner` demonstration (≈ 4300 samples at 10 Hz).
+//! Target (issue 4): under 0.43 s, i.e. at least 1000× faster than real time.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use polyfeat::compile::load_library_source;
+use polyfeat::diag::SourceFile;
+use polyfeat::engine::{run, EngineConfig};
+use polyfeat::library::LoadOptions;
+use polyfeat::sim::{scenario, simulate};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn pipeline(c: &mut Criterion) {
+    let lib = load_library_source(
+        SourceFile::new(
+            "library/polyhedral.ron",
+            include_str!("../library/polyhedral.ron"),
+        ),
+        &LoadOptions::default(),
+    )
+    .expect("the shipped library compiles");
+    let cfg = EngineConfig::from_library(&lib);
+    let sim = simulate(&scenario("cube_in_corner").expect("built-in scenario"), 1)
+        .expect("the simulator runs");
+    let n = sim.samples.len();
+    let mut g = c.benchmark_group("pipeline");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    g.bench_function(format!("cube_in_corner_{n}_samples"), |b| {
+        b.iter(|| {
+            let out = run(&lib, &cfg, black_box(&sim.samples), &mut |_| {}).expect("runs");
+            black_box(out.model.segments.len())
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, pipeline);
+criterion_main!(benches);
