@@ -40,6 +40,7 @@
 //! | [`output`] | V-D | model JSON/RON, force decomposition (eq. 30) and trace CSV |
 //! | [`compare`] | V, Fig. 5 | estimated vs true features, matched by contacts |
 //! | [`cli`] | — | the `polyfeat` command line |
+//! | [`diag`] | — | located diagnostics, rustc-like and JSON rendering |
 
 pub mod cli;
 pub mod compare;

@@ -12,6 +12,9 @@
 //! All errors are collected; [`check_source`] runs the whole pipeline for
 //! `polyfeat check`.
 
+// Errors are cold and carry their full context for the diagnostics.
+#![allow(clippy::result_large_err)]
+
 pub mod analysis;
 mod error;
 mod instance;
@@ -36,6 +39,8 @@ use std::sync::Arc;
 
 /// Most instances of one hypothesis analysed at compile time.
 pub const MAX_INSTANCES: usize = 512;
+/// Most instance pairs compared when judging two hypotheses redundant.
+pub const MAX_REDUNDANCY_PAIRS: usize = 2048;
 /// Random starts per projection before a set is declared inconsistent.
 pub const STARTS: usize = 6;
 /// Gauss–Newton iterations per start.
@@ -438,8 +443,44 @@ impl CompiledLibrary {
     /// at its first consistent instance) and the instances of those givens.
     pub fn typical_context(&self, h: &CompiledHypothesis) -> (Context, Vec<Instance>) {
         let mut errs = Vec::new();
-        let (ctx, base) = self.context_for(h.template, &h.given, &mut errs, &[]);
-        (ctx, base)
+        self.context_for(h.template, &h.given, &mut errs)
+    }
+
+    /// Rebind hypothesis `h` (written over its own template's roles) into template
+    /// `into`, whose roles are bound by `ctx` (in `into`'s role order): each role of
+    /// `h`'s template takes the binding of the role with the same name in `into`. This
+    /// is how a selected hypothesis stays in force after a transition (the engine's
+    /// accumulated constraints). Fails with the name of a role `h` uses that `into`
+    /// lacks.
+    pub fn context_in(
+        &self,
+        h: &CompiledHypothesis,
+        into: TemplateId,
+        ctx: &Context,
+    ) -> Result<Context, String> {
+        let tpl = &self.library.templates[into];
+        let gt = &self.library.templates[h.template];
+        let mut roles = Vec::new();
+        for (i, r) in gt.roles.iter().enumerate() {
+            match tpl.role(&r.name).and_then(|j| ctx.roles.get(j)) {
+                Some(b) => roles.push(b.clone()),
+                None => {
+                    if h.named_roles.contains(&i) {
+                        return Err(r.name.clone());
+                    }
+                    // Unused by the constraints: bind out of range; never read.
+                    roles.push(RoleBinding {
+                        id: r.name.clone(),
+                        offset: usize::MAX / 4,
+                    })
+                }
+            }
+        }
+        Ok(Context {
+            roles,
+            existing: ctx.existing.clone(),
+            n_state: ctx.n_state,
+        })
     }
 
     fn context_for(
@@ -447,9 +488,7 @@ impl CompiledLibrary {
         t: TemplateId,
         given: &[HypRef],
         errs: &mut Vec<(HypRef, String)>,
-        given_locs: &[Loc],
     ) -> (Context, Vec<Instance>) {
-        let _ = given_locs;
         let mut ctx = self.template_context(t);
         let mut base: Vec<Instance> = Vec::new();
         let mut order = Vec::new();
@@ -457,38 +496,14 @@ impl CompiledLibrary {
         for g in given {
             given_order(self, *g, &mut order, &mut seen, 0);
         }
-        let tpl = &self.library.templates[t];
         for g in order {
             let gh = self.hypothesis(g);
-            let gt = &self.library.templates[gh.template];
-            // Re-bind the given's roles by name into this template.
-            let mut roles = Vec::new();
-            let mut missing = None;
-            for (i, r) in gt.roles.iter().enumerate() {
-                match tpl.role(&r.name) {
-                    Some(j) => roles.push(RoleBinding {
-                        id: ctx.roles[j].id.clone(),
-                        offset: tpl.roles[j].offset,
-                    }),
-                    None => {
-                        if gh.named_roles.contains(&i) {
-                            missing = Some(r.name.clone());
-                        }
-                        roles.push(RoleBinding {
-                            id: r.name.clone(),
-                            offset: usize::MAX / 4,
-                        })
-                    }
+            let gctx = match self.context_in(gh, t, &ctx) {
+                Ok(c) => c,
+                Err(m) => {
+                    errs.push((g, m));
+                    continue;
                 }
-            }
-            if let Some(m) = missing {
-                errs.push((g, m));
-                continue;
-            }
-            let gctx = Context {
-                roles,
-                existing: ctx.existing.clone(),
-                n_state: ctx.n_state,
             };
             let insts = gh.instantiate(&gctx);
             let mut chosen = None;
@@ -781,6 +796,12 @@ fn compile_hypothesis(
     for a in &asts {
         idents(a, &mut used);
     }
+    // Roles the hypothesis names: in its constraints or as parts of what it creates.
+    for c in &h.creates {
+        for p in &c.parts {
+            used.insert(p.value.clone());
+        }
+    }
     let named_roles: Vec<usize> = tpl
         .roles
         .iter()
@@ -989,7 +1010,7 @@ fn structural_rows(
     let _ = (tpl, existing);
     let n = n_slots * width;
     let offsets: Vec<usize> = (0..n_slots).map(|s| s * width).collect();
-    let mut rng = SplitMix(0x57A7_1C);
+    let mut rng = SplitMix(0x0057_A71C);
     let mut out = Vec::new();
     for cc in ccs {
         let m = cc.n_residuals();
@@ -1029,9 +1050,19 @@ pub fn compile(lib: Library) -> (CompiledLibrary, Vec<CompileError>) {
             continue;
         }
         for (member, e) in expr::check_kind(&k.def, &scope) {
+            let span = k
+                .derived_src
+                .iter()
+                .find(|(n, _)| *n == member)
+                .and_then(|(_, t)| {
+                    e.span()
+                        .and_then(|sp| t.sub_span(sp.range()))
+                        .or(t.span.clone())
+                })
+                .or(k.span.clone());
             errs.push(CompileError::Expr {
                 context: format!("member `{member}` of kind `{}`", k.def.name),
-                span: k.span.clone(),
+                span,
                 error: e,
             });
         }
@@ -1194,9 +1225,8 @@ fn analyse(cl: &mut CompiledLibrary, errs: &mut Vec<CompileError>) {
         if h.variants.is_empty() {
             continue;
         }
-        let given_locs = given_locs(cl, *o);
         let mut gerrs = Vec::new();
-        let (ctx, base) = cl.context_for(h.template, &h.given, &mut gerrs, &given_locs);
+        let (ctx, base) = cl.context_for(h.template, &h.given, &mut gerrs);
         for (g, role) in gerrs {
             given_errs.push((*o, g, role));
         }
@@ -1371,14 +1401,6 @@ fn declared_span(cl: &CompiledLibrary, o: Owner) -> Loc {
         .and_then(|p| p.span.clone())
 }
 
-fn given_locs(cl: &CompiledLibrary, o: Owner) -> Vec<Loc> {
-    src_hyp(cl, o)
-        .given
-        .iter()
-        .map(|(_, l)| l.clone())
-        .collect()
-}
-
 fn given_span(cl: &CompiledLibrary, o: Owner, g: HypRef) -> Loc {
     let h = src_hyp(cl, o);
     h.given
@@ -1428,7 +1450,7 @@ fn full_sets(
     h: &CompiledHypothesis,
 ) -> Option<(Context, Vec<Instance>, Vec<Instance>)> {
     let mut e = Vec::new();
-    let (ctx, base) = cl.context_for(h.template, &h.given, &mut e, &[]);
+    let (ctx, base) = cl.context_for(h.template, &h.given, &mut e);
     if !e.is_empty() {
         return None;
     }
@@ -1446,22 +1468,26 @@ fn same_manifolds(cl: &CompiledLibrary, a: &CompiledHypothesis, b: &CompiledHypo
     }
     let n = ctx.n_state;
     let t = a.template;
+    // Bound the pairwise work (each pair costs a projection and three ranks).
+    if ia.len() * ib.len() > MAX_REDUNDANCY_PAIRS {
+        return false;
+    }
     // Every instance of a matches some instance of b and vice versa.
     let covers = |xs: &[Instance], bx: &[Instance], ys: &[Instance], by: &[Instance]| -> bool {
         xs.iter().enumerate().all(|(k, x)| {
+            let mut sx = Stack::new(bx, Some(x), n, cl, t);
+            let (fx, px, _) = sx.find_feasible(0xE0 + k as u64);
+            if !fx {
+                return false;
+            }
+            let (_, jx) = sx.constraint_jac(&px);
+            let rx = rank(sx.rows, n, &jx);
             ys.iter().any(|y| {
-                let mut sx = Stack::new(bx, Some(x), n, cl, t);
-                let (fx, px, _) = sx.find_feasible(0xE0 + k as u64);
-                if !fx {
-                    return false;
-                }
                 let mut sy = Stack::new(by, Some(y), n, cl, t);
                 let (ry, jy) = sy.constraint_jac(&px);
                 if ry.iter().map(|r| r * r).sum::<f64>().sqrt() > 1e-6 {
                     return false;
                 }
-                let (_, jx) = sx.constraint_jac(&px);
-                let rx = rank(sx.rows, n, &jx);
                 let ryk = rank(sy.rows, n, &jy);
                 let mut both = jx.clone();
                 both.extend_from_slice(&jy);
@@ -1703,7 +1729,8 @@ fn esc(s: &str) -> String {
     s.replace('\\', "\\\\").replace('"', "\\\"")
 }
 
-/// Check that an instance's constraints are finite at `x` (a helper for callers).
+/// Evaluate an instance into fresh buffers (allocates; a convenience for tests and
+/// tools, not for the filter loop, which calls [`Constraints::eval`]).
 pub fn eval_instance(inst: &Instance, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let mut res = vec![0.0; inst.len()];
     let mut jac = vec![0.0; inst.len() * x.len()];
