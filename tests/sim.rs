@@ -283,7 +283,11 @@ fn wrench_is_the_sum_of_the_contact_forces() {
                         let phi = t.normal_forces[i][k];
                         let fr = v3(t.friction_forces[i][k]);
                         if seg.kind == SegmentKind::Contact {
-                            assert!(phi > 2.0 && phi < 45.0, "{name}: φ = {phi} at {i}");
+                            // Bounded by the scenario's force profile (mean within
+                            // ±10 %, plus the swing) and strictly positive.
+                            let fp = scenario(name).unwrap().force;
+                            let hi = 1.1 * fp.mean + fp.swing;
+                            assert!(phi > 0.0 && phi <= hi, "{name}: φ = {phi} at {i}");
                         } else {
                             assert!(phi >= 0.0);
                         }

@@ -44,14 +44,21 @@ fn solve_phi(g: &DMatrix<f64>, w: &Vector6<f64>, wh: &Vector6<f64>) -> DVector<f
     let mut out = DVector::zeros(k);
     while !active.is_empty() {
         let gw = DMatrix::from_fn(6, active.len(), |r, c| g[(r, active[c])] * wh[r]);
-        let sol = gw
-            .svd(true, true)
-            .solve(&ww, 1e-9)
-            .unwrap_or_else(|_| DVector::zeros(active.len()));
-        let (imin, vmin) = sol
-            .iter()
-            .enumerate()
-            .fold((0, f64::INFINITY), |a, (i, v)| if *v < a.1 { (i, *v) } else { a });
+        // Normal equations with a tiny ridge: k ≤ 12 unknowns, solved per sample.
+        let mut gtg = gw.transpose() * &gw;
+        let ridge = 1e-10 * gtg.diagonal().max().max(1e-300);
+        for i in 0..gtg.nrows() {
+            gtg[(i, i)] += ridge;
+        }
+        let sol = gtg
+            .cholesky()
+            .map(|c| c.solve(&(gw.transpose() * &ww)))
+            .unwrap_or_else(|| DVector::zeros(active.len()));
+        let (imin, vmin) =
+            sol.iter().enumerate().fold(
+                (0, f64::INFINITY),
+                |a, (i, v)| if *v < a.1 { (i, *v) } else { a },
+            );
         if vmin < 0.0 {
             active.remove(imin);
             continue;

@@ -292,9 +292,25 @@ fn null_space(
     cval: &DVector<f64>,
     tol: f64,
 ) -> (DMatrix<f64>, DVector<f64>, usize) {
+    let (t, dp, rank, _) = null_space_pinv(c, cval, tol);
+    (t, dp, rank)
+}
+
+/// [`null_space`] plus the pseudo-inverse `C⁺` (n × m).
+fn null_space_pinv(
+    c: &DMatrix<f64>,
+    cval: &DVector<f64>,
+    tol: f64,
+) -> (DMatrix<f64>, DVector<f64>, usize, DMatrix<f64>) {
     let n = c.ncols();
-    if c.nrows() == 0 {
-        return (DMatrix::identity(n, n), DVector::zeros(n), 0);
+    let m = c.nrows();
+    if m == 0 {
+        return (
+            DMatrix::identity(n, n),
+            DVector::zeros(n),
+            0,
+            DMatrix::zeros(n, 0),
+        );
     }
     // SVD of C padded with zero rows to at least n rows, so that Vᵀ is complete.
     let rows = c.nrows().max(n);
@@ -305,12 +321,20 @@ fn null_space(
     let svd = cp.svd(true, true);
     let (u, vt) = match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => (u, vt),
-        _ => return (DMatrix::identity(n, n), DVector::zeros(n), 0),
+        _ => {
+            return (
+                DMatrix::identity(n, n),
+                DVector::zeros(n),
+                0,
+                DMatrix::zeros(n, m),
+            )
+        }
     };
     let smax = svd.singular_values.max();
     let thr = (smax * tol).max(1e-300);
     let mut free = Vec::new();
     let mut dp = DVector::zeros(n);
+    let mut pinv = DMatrix::zeros(n, m);
     for i in 0..vt.nrows() {
         let s = if i < svd.singular_values.len() {
             svd.singular_values[i]
@@ -319,7 +343,8 @@ fn null_space(
         };
         let v = vt.row(i).transpose();
         if s > thr {
-            dp -= v * (u.column(i).dot(&cv) / s);
+            dp -= &v * (u.column(i).dot(&cv) / s);
+            pinv += &v * u.column(i).rows(0, m).transpose() / s;
         } else {
             free.push(i);
         }
@@ -329,7 +354,21 @@ fn null_space(
         t.column_mut(k).copy_from(&vt.row(i).transpose());
     }
     let rank = n - free.len();
-    (t, dp, rank)
+    (t, dp, rank, pinv)
+}
+
+/// Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues below
+/// `tol` times the largest are dropped).
+fn pinv_sym(m: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+    let n = m.nrows();
+    if n == 0 {
+        return DMatrix::zeros(0, 0);
+    }
+    let eig = SymmetricEigen::new((m + m.transpose()) * 0.5);
+    let max = eig.eigenvalues.amax();
+    let thr = (max * tol).max(1e-300);
+    let inv = eig.eigenvalues.map(|v| if v > thr { 1.0 / v } else { 0.0 });
+    &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
 /// Rank of the Jacobian of a constraint set at `x`.
@@ -381,6 +420,17 @@ fn minimise(
             }
             (f, grad, hess)
         };
+    // The objective's value alone, for the line search.
+    let value = |x: &DVector<f64>, g: &mut [f64], jg: &mut [f64]| -> f64 {
+        let dx = x - &info.prior_x;
+        let mut f = 0.5 * dx.dot(&(&info.prior_info * &dx));
+        if data {
+            lift.eval(x.as_slice(), g, jg);
+            let gv = DVector::from_column_slice(g);
+            f += 0.5 * gv.dot(&(&info.lambda * &gv)) - info.eta.dot(&gv);
+        }
+        f
+    };
     let mut x = x_init.clone();
     let mut converged = false;
     let mut iterations = 0;
@@ -388,32 +438,43 @@ fn minimise(
         iterations = it + 1;
         let (f, grad, hess) = objective(&x, &mut g, &mut jg);
         let (cv, cm) = st.eval(x.as_slice());
-        let (t, dp, _) = null_space(&cm, &cv, cfg.rank_tol);
-        let a = t.transpose() * &hess * &t;
-        let b = t.transpose() * (&grad + &hess * &dp);
-        let u = if t.ncols() > 0 {
-            let ch = a.cholesky().ok_or(FilterError::NotPositiveDefinite {
-                what: "IEKF information on the constraint manifold",
-                dim: t.ncols(),
+        // Constrained Gauss–Newton step through the Schur complement of the KKT
+        // system: δ = −H⁻¹(∇F + Cᵀλ), (C H⁻¹ Cᵀ) λ = c − C H⁻¹ ∇F, with a
+        // pseudo-inverse so that redundant constraints (e.g. f2 = f1 with both
+        // normalisations) are harmless.
+        let hc = hess
+            .clone()
+            .cholesky()
+            .ok_or(FilterError::NotPositiveDefinite {
+                what: "IEKF information",
+                dim: nx,
             })?;
-            -ch.solve(&b)
+        let hg = hc.solve(&grad);
+        let (delta, pinv) = if cm.nrows() > 0 {
+            let y = hc.solve(&cm.transpose());
+            let schur = &cm * &y;
+            let lam = pinv_sym(&schur, 1e-12) * (&cv - &cm * &hg);
+            let delta = -(&hg + &y * lam);
+            let cct = &cm * cm.transpose();
+            let pinv = cm.transpose() * pinv_sym(&cct, 1e-12);
+            (delta, pinv)
         } else {
-            DVector::zeros(0)
+            (-hg, DMatrix::zeros(nx, 0))
         };
         // Newton decrement: the predicted decrease of F in nats (scale-free).
-        let decrement = if u.is_empty() { 0.0 } else { -b.dot(&u) };
-        let delta = &dp + &t * u;
+        let decrement = -grad.dot(&delta);
         // Step, then restore feasibility with minimum-norm corrections (second-order
         // correction), and backtrack only if the objective got worse on the manifold.
         let violation = cv.amax();
+        // Restoration steps reuse this iteration's C⁺ (a chord method), so they cost a
+        // constraint evaluation and a product instead of a new decomposition.
         let restore = |mut y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
-            for _ in 0..3 {
-                let (cvy, cmy) = st.eval(y.as_slice());
+            for _ in 0..4 {
+                let (cvy, _) = st.eval(y.as_slice());
                 if cvy.amax() < 1e-13 {
                     break;
                 }
-                let (_, dpy, _) = null_space(&cmy, &cvy, cfg.rank_tol);
-                y += dpy;
+                y -= &pinv * cvy;
             }
             y
         };
@@ -421,7 +482,7 @@ fn minimise(
         let mut step = 1.0;
         let mut x_new = restore(&x + &delta, st);
         for _ in 0..12 {
-            let (fn_, _, _) = objective(&x_new, &mut g, &mut jg);
+            let fn_ = value(&x_new, &mut g, &mut jg);
             if fn_.is_finite() && fn_ <= f_ref + 1e-9 * (1.0 + f_ref.abs()) {
                 break;
             }

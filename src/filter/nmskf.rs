@@ -365,7 +365,10 @@ impl Nmskf {
             let (imin, vmin) = pa
                 .iter()
                 .enumerate()
-                .fold((0, f64::INFINITY), |acc, (i, v)| if *v < acc.1 { (i, *v) } else { acc });
+                .fold(
+                    (0, f64::INFINITY),
+                    |acc, (i, v)| if *v < acc.1 { (i, *v) } else { acc },
+                );
             if vmin < 0.0 && active.len() > 1 {
                 active.remove(imin);
                 continue;
@@ -505,7 +508,8 @@ impl Nmskf {
         for i in 0..k {
             // |f_t| ≤ μ φ: half of it as the standard deviation of each tangential axis
             // (a friction force spread over the disc of radius μ φ).
-            let sig = 0.5 * self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs().min(f_total);
+            let sig =
+                0.5 * self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs().min(f_total);
             sz[(12 + 2 * i, 12 + 2 * i)] = sig * sig;
             sz[(13 + 2 * i, 13 + 2 * i)] = sig * sig;
         }
