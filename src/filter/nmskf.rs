@@ -21,11 +21,16 @@
 //! shrink together towards the trivial solution `x′ = 0` of the homogeneous pose
 //! equation (the collapse seen in a BFL implementation).
 //!
-//! **Process model** (eqs. 11–14, 15–16): geometry static; every diagonal variance is
-//! kept above `floor_std²` so the filter never becomes "too accurate".
+//! **Process model** (eqs. 11–14, 15–16): geometry static with a tiny process noise
+//! `Q = process_std² I` per step, and every diagonal variance kept above `floor_std²`,
+//! so the filter never becomes "too accurate". `Q` keeps `P` positive definite over
+//! long runs: rounding in the updates (≈ ε‖P‖ per step) would otherwise, after tens of
+//! thousands of samples on weakly observable data, drive the smallest eigenvalue of `P`
+//! below zero (observed at ≈ 60 000 samples on 8 coplanar ECs without it).
 //!
-//! All equations of one sample are decorrelated jointly (Cholesky of `R_eff`) and
-//! processed as scalar Joseph-form updates, which keeps `P` symmetric positive definite.
+//! All equations of one sample are processed jointly (one Cholesky factor of the
+//! innovation covariance `S`); this equals sequential scalar updates of the decorrelated
+//! equations. `P` is updated on one triangle and mirrored, so it stays exactly symmetric.
 
 use super::{cubature, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
@@ -39,6 +44,10 @@ pub struct NmskfConfig {
     pub noise: NoiseModel,
     /// Lower bound on the standard deviation of every lifted-state element.
     pub floor_std: f64,
+    /// Standard deviation of the per-step process noise `Q = process_std² I` on the
+    /// lifted state (eq. 16; default 1e-8, far below any posterior standard deviation
+    /// here, but above the rounding drift of `P`).
+    pub process_std: f64,
     /// Relative singular-value tolerance for the rank of the wrench base.
     pub rank_tol: f64,
     /// Coulomb friction coefficient used as noise: at each contact a tangential
@@ -53,6 +62,7 @@ impl NmskfConfig {
         NmskfConfig {
             noise,
             floor_std: 1e-7,
+            process_std: 1e-8,
             rank_tol: 1e-6,
             friction: 0.0,
         }
@@ -127,7 +137,36 @@ pub struct Nmskf {
     mu: DVector<f64>,
     p: DMatrix<f64>,
     log_evidence: f64,
+    scratch: Scratch,
 }
+
+/// Per-sample work buffers of [`Nmskf::update`], kept between calls so that an update
+/// does not allocate once the dimensions are stable.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    /// Equation rows `H` (row-major, `m × n`).
+    h: Vec<f64>,
+    /// First and one-past-last non-zero column of each row of `H`.
+    span: Vec<(usize, usize)>,
+    /// Equation values at the current estimate.
+    e0: Vec<f64>,
+    /// `∂e/∂[δt; δθ]` (row-major, `m × 6`).
+    a: Vec<f64>,
+    /// Equation noise `R_eff`, then the innovation covariance `S` (column-major `m × m`).
+    s: Vec<f64>,
+    /// `P Hᵀ`, then `P Hᵀ L_S⁻ᵀ` (column-major `n × m`).
+    ph: Vec<f64>,
+    /// Model Jacobian buffer.
+    jac: Vec<f64>,
+    /// `φ̂` and its standard deviations.
+    phi: Vec<f64>,
+    phi_std: Vec<f64>,
+    /// Solve buffer.
+    tmp: Vec<f64>,
+}
+
+/// Up to this many ECs the wrench base is decomposed with a fixed-size (stack) SVD.
+const MAX_FIXED: usize = 6;
 
 /// The paper's prior covariance (V-A) for a new EC's primitive parameters.
 pub fn default_prior_cov(kind: EcKind, prior: &PriorConfig) -> DMatrix<f64> {
@@ -187,6 +226,7 @@ impl Nmskf {
             mu: DVector::zeros(0),
             p: DMatrix::zeros(0, 0),
             log_evidence: 0.0,
+            scratch: Scratch::default(),
         })
     }
 
@@ -305,69 +345,22 @@ impl Nmskf {
         }
     }
 
-    /// Wrench base columns at the current lifted estimate, and its whitened form.
-    fn wrench_bases(&self, sample: &Sample) -> DMatrix<f64> {
-        let k = self.blocks.len();
-        let mut g = DMatrix::zeros(6, k);
-        for (i, b) in self.blocks.iter().enumerate() {
-            let m = b.kind.model();
-            let xl = &self.mu.as_slice()[b.offset..b.offset + m.n_lift()];
-            g.column_mut(i)
-                .copy_from(&m.wrench_base_from_lift(xl, &sample.pose));
-        }
-        g
-    }
-
-    /// Least-squares wrench coordinates `φ̂` (whitened), their standard deviations, the
-    /// rank of the base and an orthonormal basis `N` of the complement of its span.
-    fn decompose(
-        &self,
-        gw: &DMatrix<f64>,
-        ww: &Vector6<f64>,
-    ) -> (Vec<f64>, Vec<f64>, usize, DMatrix<f64>) {
-        let k = gw.ncols();
-        if k == 0 {
-            return (vec![], vec![], 0, DMatrix::identity(6, 6));
-        }
-        let ggt = gw * gw.transpose();
-        let eig = SymmetricEigen::new(ggt);
-        let max = eig.eigenvalues.max().max(0.0);
-        let tol = max * self.cfg.rank_tol * self.cfg.rank_tol;
-        let null: Vec<usize> = (0..6).filter(|&i| eig.eigenvalues[i] <= tol).collect();
-        let rank = 6 - null.len();
-        let mut nmat = DMatrix::zeros(6, null.len());
-        for (c, &i) in null.iter().enumerate() {
-            nmat.column_mut(c).copy_from(&eig.eigenvectors.column(i));
-        }
-        // φ̂ = (GᵀG)⁺ Gᵀ w via SVD of the whitened base.
-        let svd = gw.clone().svd(true, true);
-        let (u, vt) = match (svd.u.as_ref(), svd.v_t.as_ref()) {
-            (Some(u), Some(vt)) => (u, vt),
-            _ => return (vec![0.0; k], vec![f64::MAX; k], rank, nmat),
-        };
-        let smax = svd.singular_values.max();
-        let mut phi = DVector::zeros(k);
-        let mut var = DVector::zeros(k);
-        let utw = u.transpose() * DVector::from_column_slice(ww.as_slice());
-        for j in 0..svd.singular_values.len() {
-            let s = svd.singular_values[j];
-            let v = vt.row(j).transpose();
-            if s > smax * self.cfg.rank_tol && s > 0.0 {
-                phi += &v * (utw[j] / s);
-                var += v.map(|e| e * e) / (s * s);
-            } else {
-                var += v.map(|e| if e.abs() > 1e-12 { 1e12 } else { 0.0 });
-            }
-        }
-        let std = var.iter().map(|v| v.sqrt()).collect();
-        (phi.iter().copied().collect(), std, rank, nmat)
-    }
-
     /// Process one sample: pose equations (2) of every EC and the wrench equation (9)
     /// reduced to its `6 − r` informative components; eqs. (15)–(17).
     ///
     /// With no contact (free space) the wrench must be zero: `n_h = 6` equations and no
     /// state.
+    ///
+    /// **Implementation.** The `m` equations are linear in `x′`: `e(x′) = H x′ + c`, with
+    /// noise `R_eff = D Σ_z Dᵀ`. They are processed jointly: `S = H P Hᵀ + R_eff`,
+    /// `µ ← µ + P Hᵀ S⁻¹ ν`, `P ← P − V Vᵀ` with `V = P Hᵀ L_S⁻ᵀ` (`S = L_S L_Sᵀ`), which
+    /// equals the sequential scalar updates of the decorrelated equations. (For a
+    /// scalar update with its optimal gain the Joseph form `(I − k h) P (I − k h)ᵀ + k kᵀ`
+    /// is algebraically `P − u uᵀ / s`; `P − V Vᵀ` is that, summed; it is evaluated on
+    /// one triangle and mirrored, so `P` stays exactly symmetric.) A pose row only
+    /// touches its own EC's block, so `P Hᵀ` costs `13 n` per pose row. The whitened
+    /// wrench noise of the wrench rows is `Nᵀ W Σ_w Wᵀ N = I`. No heap allocation once
+    /// the dimensions are stable (up to 6 ECs; more use a dynamic decomposition).
     pub fn update(&mut self, sample: &Sample) -> Result<UpdateInfo, FilterError> {
         if !sample.wrench.iter().all(|v| v.is_finite())
             || !sample.pose.t.iter().all(|v| v.is_finite())
@@ -377,65 +370,123 @@ impl Nmskf {
                 what: "input sample",
             });
         }
-        let k = self.blocks.len();
-        let ww = self.whiten * sample.wrench;
-        let n = self.mu.len();
-        let g = self.wrench_bases(sample);
-        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g;
-        let (phi, _, rank, nmat) = self.decompose(&gw, &ww);
+        match self.step(sample)? {
+            None => Ok(self.info(sample, 0.0, 0, 0.0)),
+            Some((nis, m, log_lik)) => {
+                self.log_evidence += log_lik;
+                Ok(self.info(sample, nis, m, log_lik))
+            }
+        }
+    }
+
+    /// The measurement update proper; `None` when there is no equation.
+    fn step(&mut self, sample: &Sample) -> Result<Option<(f64, usize, f64)>, FilterError> {
+        let Nmskf {
+            cfg,
+            whiten,
+            blocks,
+            mu,
+            p,
+            scratch: sc,
+            ..
+        } = self;
+        let k = blocks.len();
+        let n = mu.len();
+        let ww = *whiten * sample.wrench;
+        let mut null = Matrix6::zeros();
+        let mut phi = std::mem::take(&mut sc.phi);
+        let mut phi_std = std::mem::take(&mut sc.phi_std);
+        let rank = decompose(
+            whiten,
+            blocks,
+            mu,
+            sample,
+            &ww,
+            cfg.rank_tol,
+            &mut phi,
+            &mut phi_std,
+            &mut null,
+        );
+        sc.phi_std = phi_std;
+        let rank = match rank {
+            Some(r) => r,
+            None => {
+                sc.phi = phi;
+                return Err(FilterError::NonFinite {
+                    what: "wrench base decomposition",
+                });
+            }
+        };
+        let phi_of = |i: usize| -> f64 { phi[i] };
         let n_w = 6 - rank;
         let m = k + n_w;
         if m == 0 {
-            return Ok(self.info(sample, 0.0, 0, 0.0));
+            sc.phi = phi;
+            return Ok(None);
         }
-        // Stack the equations e(x′) = H x′ + c (linear), their value at the current
-        // estimate, and the noise Jacobian D over z = [δt; δθ; δw].
-        let mut h = DMatrix::zeros(m, n);
-        let mut e0 = DVector::zeros(m);
-        let nz = 12 + 2 * k;
-        let mut d = DMatrix::zeros(m, nz);
-        let mut row = vec![0.0; 0];
-        for (i, b) in self.blocks.iter().enumerate() {
+        sc.h.clear();
+        sc.h.resize(m * n, 0.0);
+        sc.span.clear();
+        sc.e0.clear();
+        sc.e0.resize(m, 0.0);
+        sc.a.clear();
+        sc.a.resize(m * 6, 0.0);
+        sc.s.clear();
+        sc.s.resize(m * m, 0.0);
+        // Pose rows (eq. 2), exactly linear in the block's lift.
+        for (i, b) in blocks.iter().enumerate() {
             let model = b.kind.model();
             let nl = model.n_lift();
-            row.resize(nl, 0.0);
-            let c = model.pose_row(&sample.pose, &mut row);
-            let xl = &self.mu.as_slice()[b.offset..b.offset + nl];
+            let row = &mut sc.h[i * n + b.offset..i * n + b.offset + nl];
+            let c = model.pose_row(&sample.pose, row);
+            let xl = &mu.as_slice()[b.offset..b.offset + nl];
             let mut val = c;
             for j in 0..nl {
-                h[(i, b.offset + j)] = row[j];
                 val += row[j] * xl[j];
             }
-            e0[i] = val;
+            sc.e0[i] = val;
+            sc.span.push((b.offset, b.offset + nl));
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
-            for j in 0..6 {
-                d[(i, j)] = dz[j];
-            }
+            sc.a[i * 6..i * 6 + 6].copy_from_slice(dz.as_slice());
         }
+        // Wrench rows `Nᵀ W (w − Σ φ̂_i G_i(x′_i))`.
         if n_w > 0 {
-            let ntw = nmat.transpose() * self.whiten; // n_w × 6
-            let mut jac = vec![0.0; 0];
+            let ntw = null.transpose() * *whiten; // rows 0..n_w are Nᵀ W
             let mut dgz = Matrix6::zeros();
-            for (i, b) in self.blocks.iter().enumerate() {
+            for (i, b) in blocks.iter().enumerate() {
                 let model = b.kind.model();
                 let nl = model.n_lift();
-                jac.resize(6 * nl, 0.0);
-                let xl = &self.mu.as_slice()[b.offset..b.offset + nl];
-                model.wrench_base_from_lift_jac(xl, &sample.pose, &mut jac);
-                let mi = DMatrix::from_row_slice(6, nl, &jac);
-                let hi = &ntw * mi * (-phi[i]);
-                h.view_mut((k, b.offset), (n_w, nl)).copy_from(&hi);
-                dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * phi[i];
+                sc.jac.clear();
+                sc.jac.resize(6 * nl, 0.0);
+                let xl = &mu.as_slice()[b.offset..b.offset + nl];
+                model.wrench_base_from_lift_jac(xl, &sample.pose, &mut sc.jac);
+                let ph = phi_of(i);
+                for r in 0..n_w {
+                    let base = (k + r) * n + b.offset;
+                    for j in 0..nl {
+                        let mut acc = 0.0;
+                        for q in 0..6 {
+                            acc += ntw[(r, q)] * sc.jac[q * nl + j];
+                        }
+                        sc.h[base + j] = acc * (-ph);
+                    }
+                }
+                dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * ph;
             }
-            let e_w = nmat.transpose() * DVector::from_column_slice(ww.as_slice());
-            e0.rows_mut(k, n_w).copy_from(&e_w);
-            let dzp = -(&ntw * DMatrix::from_column_slice(6, 6, dgz.as_slice()));
-            d.view_mut((k, 0), (n_w, 6)).copy_from(&dzp);
-            d.view_mut((k, 6), (n_w, 6)).copy_from(&ntw);
-            // Friction: unit tangential forces at each contact point (columns of the
-            // friction noise), in {g} about the gripper origin.
-            if self.cfg.friction > 0.0 {
-                for (i, b) in self.blocks.iter().enumerate() {
+            let dzp = -(ntw * dgz);
+            for r in 0..n_w {
+                sc.e0[k + r] = null.column(r).dot(&ww);
+                sc.span.push((0, n));
+                for q in 0..6 {
+                    sc.a[(k + r) * 6 + q] = dzp[(r, q)];
+                }
+                // Whitened wrench noise: Nᵀ W Σ_w Wᵀ N = I.
+                sc.s[(k + r) + (k + r) * m] += 1.0;
+            }
+            // Friction: unit tangential forces at each contact point, with standard
+            // deviation `friction · |φ̂_i|`, in {g} about the gripper origin.
+            if cfg.friction > 0.0 {
+                for (i, b) in blocks.iter().enumerate() {
                     let model = b.kind.model();
                     let g = model.wrench_base(&b.lin, &sample.pose);
                     let u = nalgebra::Vector3::new(g[0], g[1], g[2]);
@@ -453,102 +504,228 @@ impl Nmskf {
                     };
                     let t1 = u.cross(&a).normalize();
                     let t2 = u.cross(&t1);
-                    for (j, t) in [t1, t2].iter().enumerate() {
-                        let m = c.cross(t);
-                        let col = nalgebra::Vector6::new(t[0], t[1], t[2], m[0], m[1], m[2]);
-                        let dc = &ntw * DVector::from_column_slice(col.as_slice());
-                        d.view_mut((k, 12 + 2 * i + j), (n_w, 1)).copy_from(&dc);
+                    let sig = cfg.friction * phi_of(i).abs();
+                    let var = sig * sig;
+                    for t in [t1, t2] {
+                        let mm = c.cross(&t);
+                        let col = Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]);
+                        let dc = ntw * col;
+                        for r2 in 0..n_w {
+                            for r1 in 0..n_w {
+                                sc.s[(k + r1) + (k + r2) * m] += var * dc[r1] * dc[r2];
+                            }
+                        }
                     }
                 }
             }
         }
-        let mut sz = DMatrix::zeros(nz, nz);
-        for i in 0..k {
-            let sig = self.cfg.friction * phi.get(i).copied().unwrap_or(0.0).abs();
-            sz[(12 + 2 * i, 12 + 2 * i)] = sig * sig;
-            sz[(13 + 2 * i, 13 + 2 * i)] = sig * sig;
+        // Pose noise: A Σ_pose Aᵀ.
+        let sp = &cfg.noise.pose;
+        for r2 in 0..m {
+            let a2 = &sc.a[r2 * 6..r2 * 6 + 6];
+            let mut b2 = [0.0; 6];
+            for (q, bq) in b2.iter_mut().enumerate() {
+                *bq = (0..6).map(|l| sp[(q, l)] * a2[l]).sum();
+            }
+            for r1 in 0..m {
+                let a1 = &sc.a[r1 * 6..r1 * 6 + 6];
+                sc.s[r1 + r2 * m] += (0..6).map(|q| a1[q] * b2[q]).sum::<f64>();
+            }
         }
-        sz.view_mut((0, 0), (6, 6))
-            .copy_from(&DMatrix::from_column_slice(
-                6,
-                6,
-                self.cfg.noise.pose.as_slice(),
-            ));
-        sz.view_mut((6, 6), (6, 6))
-            .copy_from(&DMatrix::from_column_slice(
-                6,
-                6,
-                self.cfg.noise.wrench.as_slice(),
-            ));
-        let r_eff = &d * sz * d.transpose();
-        let mut r_eff = (&r_eff + r_eff.transpose()) * 0.5;
         // With more pose equations than the 6 pose-noise dimensions (s > 6 ECs) some
         // combinations are noise-free; a relative loading of 1e-4 on the variances
         // (1 % of each standard deviation) keeps D R Dᵀ invertible.
         for i in 0..m {
-            r_eff[(i, i)] *= 1.0 + 1e-4;
+            sc.s[i + i * m] *= 1.0 + 1e-4;
         }
-        let chol = r_eff.cholesky().ok_or(FilterError::NotPositiveDefinite {
-            what: "equation noise D R Dᵀ",
-            dim: m,
-        })?;
-        let log_det_r: f64 = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
-        let l = chol.l();
-        let ht = l
-            .solve_lower_triangular(&h)
-            .ok_or(FilterError::NotPositiveDefinite {
-                what: "equation noise D R Dᵀ",
-                dim: m,
-            })?;
-        let et = l
-            .solve_lower_triangular(&e0)
-            .ok_or(FilterError::NotPositiveDefinite {
-                what: "equation noise D R Dᵀ",
-                dim: m,
-            })?;
-        // Sequential scalar Joseph updates of the decorrelated equations.
-        let mu0 = self.mu.clone();
-        let mut nis = 0.0;
-        let mut log_lik = -0.5 * log_det_r;
-        let mut u = DVector::zeros(n);
-        for j in 0..m {
-            let hj = ht.row(j);
-            let shift = (hj * (&self.mu - &mu0))[(0, 0)];
-            let nu = -(et[j] + shift);
-            u.gemv(1.0, &self.p, &hj.transpose(), 0.0);
-            let s = hj.dot(&u.transpose()) + 1.0;
-            if !(s.is_finite() && s > 0.0) {
-                return Err(FilterError::NotPositiveDefinite {
-                    what: "innovation variance",
-                    dim: 1,
-                });
+        // P Hᵀ: a pose row touches its block only; the dense wrench rows share each
+        // column of P (one pass over P for all of them).
+        sc.ph.clear();
+        sc.ph.resize(n * m, 0.0);
+        {
+            let pm = p.as_slice();
+            for r in 0..k {
+                let (a0, a1) = sc.span[r];
+                let col = &mut sc.ph[r * n..(r + 1) * n];
+                for j in a0..a1 {
+                    let hj = sc.h[r * n + j];
+                    if hj == 0.0 {
+                        continue;
+                    }
+                    let pc = &pm[j * n..(j + 1) * n];
+                    for (ci, pi) in col.iter_mut().zip(pc) {
+                        *ci += pi * hj;
+                    }
+                }
             }
-            let kgain = &u / s;
-            self.mu.axpy(nu, &kgain, 1.0);
-            // Joseph form for a scalar measurement with unit noise:
-            // P ← (I − k h) P (I − k h)ᵀ + k kᵀ = P − k uᵀ − u kᵀ + s k kᵀ.
-            self.p.ger(-1.0, &kgain, &u, 1.0);
-            self.p.ger(-1.0, &u, &kgain, 1.0);
-            self.p.ger(s, &kgain, &kgain, 1.0);
-            nis += nu * nu / s;
-            log_lik -= 0.5 * (nu * nu / s + s.ln() + (2.0 * std::f64::consts::PI).ln());
-        }
-        // Process model: covariance floor (eqs. 11–14).
-        let floor = self.cfg.floor_std * self.cfg.floor_std;
-        for i in 0..n {
-            if self.p[(i, i)] < floor {
-                self.p[(i, i)] = floor;
+            let (_, wcols) = sc.ph.split_at_mut(k * n);
+            for j in 0..n {
+                let pc = &pm[j * n..(j + 1) * n];
+                for r in 0..n_w {
+                    let hj = sc.h[(k + r) * n + j];
+                    if hj == 0.0 {
+                        continue;
+                    }
+                    let col = &mut wcols[r * n..(r + 1) * n];
+                    for (ci, pi) in col.iter_mut().zip(pc) {
+                        *ci += pi * hj;
+                    }
+                }
             }
         }
-        let p = &self.p;
-        self.p = (p + p.transpose()) * 0.5;
-        if !self.mu.iter().all(|v| v.is_finite()) || !self.p.iter().all(|v| v.is_finite()) {
-            return Err(FilterError::NonFinite {
-                what: "NMSKF estimate",
+        // S = H P Hᵀ + R_eff (symmetrised).
+        for r2 in 0..m {
+            for r1 in 0..m {
+                let (a0, a1) = sc.span[r1];
+                let mut acc = 0.0;
+                for j in a0..a1 {
+                    acc += sc.h[r1 * n + j] * sc.ph[r2 * n + j];
+                }
+                sc.s[r1 + r2 * m] += acc;
+            }
+        }
+        for r2 in 0..m {
+            for r1 in 0..r2 {
+                let v = 0.5 * (sc.s[r1 + r2 * m] + sc.s[r2 + r1 * m]);
+                sc.s[r1 + r2 * m] = v;
+                sc.s[r2 + r1 * m] = v;
+            }
+        }
+        if !cholesky_in_place(&mut sc.s, m) {
+            return Err(FilterError::NotPositiveDefinite {
+                what: "innovation covariance H P Hᵀ + D R Dᵀ",
+                dim: m,
             });
         }
-        self.log_evidence += log_lik;
-        Ok(self.info(sample, nis, m, log_lik))
+        let log_det_s: f64 = 2.0 * (0..m).map(|i| sc.s[i + i * m].ln()).sum::<f64>();
+        // y = L⁻¹ ν with ν = −e(µ).
+        sc.tmp.clear();
+        sc.tmp.extend(sc.e0.iter().map(|v| -v));
+        for r in 0..m {
+            let mut v = sc.tmp[r];
+            for q in 0..r {
+                v -= sc.s[r + q * m] * sc.tmp[q];
+            }
+            sc.tmp[r] = v / sc.s[r + r * m];
+        }
+        let nis: f64 = sc.tmp.iter().map(|v| v * v).sum();
+        // V = P Hᵀ L⁻ᵀ, in place, column by column.
+        for r in 0..m {
+            let (done, rest) = sc.ph.split_at_mut(r * n);
+            let col = &mut rest[..n];
+            for q in 0..r {
+                let l = sc.s[r + q * m];
+                if l != 0.0 {
+                    let vq = &done[q * n..(q + 1) * n];
+                    for (ci, vi) in col.iter_mut().zip(vq) {
+                        *ci -= l * vi;
+                    }
+                }
+            }
+            let inv = 1.0 / sc.s[r + r * m];
+            col.iter_mut().for_each(|c| *c *= inv);
+        }
+        // µ ← µ + V y; P ← P − V Vᵀ (upper triangle, then mirrored).
+        {
+            let mus = mu.as_mut_slice();
+            for r in 0..m {
+                let y = sc.tmp[r];
+                let v = &sc.ph[r * n..(r + 1) * n];
+                for (mi, vi) in mus.iter_mut().zip(v) {
+                    *mi += y * vi;
+                }
+            }
+            let pm = p.as_mut_slice();
+            let v = &sc.ph[..];
+            let mut r = 0;
+            while r + 4 <= m {
+                let (v0, v1, v2, v3) = (
+                    &v[r * n..(r + 1) * n],
+                    &v[(r + 1) * n..(r + 2) * n],
+                    &v[(r + 2) * n..(r + 3) * n],
+                    &v[(r + 3) * n..(r + 4) * n],
+                );
+                for j in 0..n {
+                    let (a0, a1, a2, a3) = (v0[j], v1[j], v2[j], v3[j]);
+                    let pc = &mut pm[j * n..j * n + j + 1];
+                    let it = pc
+                        .iter_mut()
+                        .zip(&v0[..=j])
+                        .zip(&v1[..=j])
+                        .zip(&v2[..=j])
+                        .zip(&v3[..=j]);
+                    for ((((pi, b0), b1), b2), b3) in it {
+                        *pi -= b0 * a0 + b1 * a1 + b2 * a2 + b3 * a3;
+                    }
+                }
+                r += 4;
+            }
+            match m - r {
+                3 => {
+                    let (v0, v1, v2) = (
+                        &v[r * n..(r + 1) * n],
+                        &v[(r + 1) * n..(r + 2) * n],
+                        &v[(r + 2) * n..(r + 3) * n],
+                    );
+                    for j in 0..n {
+                        let (a0, a1, a2) = (v0[j], v1[j], v2[j]);
+                        let pc = &mut pm[j * n..j * n + j + 1];
+                        let it = pc.iter_mut().zip(&v0[..=j]).zip(&v1[..=j]).zip(&v2[..=j]);
+                        for (((pi, b0), b1), b2) in it {
+                            *pi -= b0 * a0 + b1 * a1 + b2 * a2;
+                        }
+                    }
+                }
+                2 => {
+                    let (v0, v1) = (&v[r * n..(r + 1) * n], &v[(r + 1) * n..(r + 2) * n]);
+                    for j in 0..n {
+                        let (a0, a1) = (v0[j], v1[j]);
+                        let pc = &mut pm[j * n..j * n + j + 1];
+                        for ((pi, b0), b1) in pc.iter_mut().zip(&v0[..=j]).zip(&v1[..=j]) {
+                            *pi -= b0 * a0 + b1 * a1;
+                        }
+                    }
+                }
+                1 => {
+                    let v0 = &v[r * n..(r + 1) * n];
+                    for j in 0..n {
+                        let a0 = v0[j];
+                        let pc = &mut pm[j * n..j * n + j + 1];
+                        for (pi, vi) in pc.iter_mut().zip(&v0[..=j]) {
+                            *pi -= vi * a0;
+                        }
+                    }
+                }
+                _ => {}
+            }
+            // Process model (eqs. 11–14): process noise Q = process_std² I, and every
+            // variance kept above floor_std²; mirror the upper triangle.
+            let floor = cfg.floor_std * cfg.floor_std;
+            let q = cfg.process_std * cfg.process_std;
+            let mut finite = true;
+            for j in 0..n {
+                pm[j + j * n] += q;
+                if pm[j + j * n] < floor {
+                    pm[j + j * n] = floor;
+                }
+                for i in 0..=j {
+                    finite &= pm[i + j * n].is_finite();
+                }
+            }
+            for j in 0..n {
+                for i in 0..j {
+                    pm[j + i * n] = pm[i + j * n];
+                }
+            }
+            if !finite || !mus.iter().all(|v| v.is_finite()) {
+                return Err(FilterError::NonFinite {
+                    what: "NMSKF estimate",
+                });
+            }
+        }
+        sc.phi = phi;
+        let log_lik = -0.5 * (nis + log_det_s + m as f64 * (2.0 * std::f64::consts::PI).ln());
+        Ok(Some((nis, m, log_lik)))
     }
 
     /// Free-space consistency or the wrench decomposition after an update.
@@ -572,19 +749,48 @@ impl Nmskf {
                 ],
             };
         }
-        let g = self.wrench_bases(sample);
-        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g;
-        let (phi, phi_std, _, _) = self.decompose(&gw, &ww);
-        let rec = &g * DVector::from_vec(phi.clone());
-        let res = DVector::from_column_slice(sample.wrench.as_slice()) - rec;
+        let (phi, phi_std) = self.fit(sample, &ww);
+        let res = sample.wrench - self.reconstruct(sample, &phi);
         UpdateInfo {
             nis,
             n_h,
             log_likelihood: log_lik,
             phi,
             phi_std,
-            residual: [res.rows(0, 3).norm(), res.rows(3, 3).norm()],
+            residual: [res.fixed_rows::<3>(0).norm(), res.fixed_rows::<3>(3).norm()],
         }
+    }
+
+    /// `φ̂` and its standard deviations at the current estimate.
+    fn fit(&self, sample: &Sample, ww: &Vector6<f64>) -> (Vec<f64>, Vec<f64>) {
+        let k = self.blocks.len();
+        let (mut phi, mut std) = (Vec::with_capacity(k), Vec::with_capacity(k));
+        let mut null = Matrix6::zeros();
+        match decompose(
+            &self.whiten,
+            &self.blocks,
+            &self.mu,
+            sample,
+            ww,
+            self.cfg.rank_tol,
+            &mut phi,
+            &mut std,
+            &mut null,
+        ) {
+            Some(_) => (phi, std),
+            None => (vec![0.0; k], vec![f64::MAX; k]),
+        }
+    }
+
+    /// `Ĝ φ` at the current estimate.
+    fn reconstruct(&self, sample: &Sample, phi: &[f64]) -> Vector6<f64> {
+        let mut rec = Vector6::zeros();
+        for (b, ph) in self.blocks.iter().zip(phi) {
+            let m = b.kind.model();
+            let xl = &self.mu.as_slice()[b.offset..b.offset + m.n_lift()];
+            rec += m.wrench_base_from_lift(xl, &sample.pose) * *ph;
+        }
+        rec
     }
 
     /// The lifted posterior for the IEKF projection (eq. 18).
@@ -631,10 +837,146 @@ impl Nmskf {
             return sample.wrench;
         }
         let ww = self.whiten * sample.wrench;
-        let g = self.wrench_bases(sample);
-        let gw = DMatrix::from_column_slice(6, 6, self.whiten.as_slice()) * &g;
-        let (phi, _, _, _) = self.decompose(&gw, &ww);
-        let rec = &g * DVector::from_vec(phi);
-        sample.wrench - Vector6::from_column_slice(rec.as_slice())
+        let (phi, _) = self.fit(sample, &ww);
+        sample.wrench - self.reconstruct(sample, &phi)
     }
+}
+
+/// The wrench base `G` (eq. 9) of every block at the lifted estimate, column by column.
+fn base_column(b: &Block, mu: &DVector<f64>, sample: &Sample) -> Vector6<f64> {
+    let m = b.kind.model();
+    let xl = &mu.as_slice()[b.offset..b.offset + m.n_lift()];
+    m.wrench_base_from_lift(xl, &sample.pose)
+}
+
+/// Least-squares wrench coordinates `φ̂ = (W Ĝ)⁺ W w` (minimum norm), their standard
+/// deviations (`1e6` where a coordinate is not identifiable), the rank of the whitened
+/// base `W Ĝ` (relative singular-value tolerance `rank_tol`) and, in the first
+/// `6 − rank` columns of `null`, an orthonormal basis of the complement of its span.
+///
+/// Up to 6 ECs: one fixed-size SVD of `W Ĝ` padded to 6 × 6. More ECs: the symmetric
+/// eigen-decomposition of `W Ĝ Ĝᵀ Wᵀ` (6 × 6). No heap allocation once `phi` and
+/// `std` have grown to `k`. `None` if the base is not finite or the SVD fails.
+#[allow(clippy::too_many_arguments)]
+fn decompose(
+    whiten: &Matrix6<f64>,
+    blocks: &[Block],
+    mu: &DVector<f64>,
+    sample: &Sample,
+    ww: &Vector6<f64>,
+    rank_tol: f64,
+    phi: &mut Vec<f64>,
+    std: &mut Vec<f64>,
+    null: &mut Matrix6<f64>,
+) -> Option<usize> {
+    let k = blocks.len();
+    phi.clear();
+    phi.resize(k, 0.0);
+    std.clear();
+    std.resize(k, 0.0);
+    *null = Matrix6::zeros();
+    if k == 0 {
+        *null = Matrix6::identity();
+        return Some(0);
+    }
+    let mut c = 0;
+    if k <= MAX_FIXED {
+        let mut gw = Matrix6::zeros();
+        for (i, b) in blocks.iter().enumerate() {
+            gw.set_column(i, &(whiten * base_column(b, mu, sample)));
+        }
+        if !gw.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let svd = gw.try_svd_unordered(true, true, f64::EPSILON * 5.0, 10_000)?;
+        let (u, vt) = (svd.u?, svd.v_t?);
+        let sv = svd.singular_values;
+        let thr = sv.max() * rank_tol;
+        for j in 0..6 {
+            let s = sv[j];
+            if s <= thr {
+                null.set_column(c, &u.column(j));
+                c += 1;
+            }
+            if s > thr && s > 0.0 {
+                let coef = u.column(j).dot(ww) / s;
+                for i in 0..k {
+                    let v = vt[(j, i)];
+                    phi[i] += v * coef;
+                    std[i] += v * v / (s * s);
+                }
+            } else {
+                for i in 0..k {
+                    if vt[(j, i)].abs() > 1e-12 {
+                        std[i] += 1e12;
+                    }
+                }
+            }
+        }
+    } else {
+        let cols: Vec<Vector6<f64>> = blocks
+            .iter()
+            .map(|b| whiten * base_column(b, mu, sample))
+            .collect();
+        let mut ggt = Matrix6::zeros();
+        for g in &cols {
+            ggt += g * g.transpose();
+        }
+        if !ggt.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let eig = SymmetricEigen::new(ggt);
+        let tol = eig.eigenvalues.max().max(0.0) * rank_tol * rank_tol;
+        // Row-space weight of each coordinate, to flag the unidentifiable ones.
+        let mut row_space = vec![0.0; k];
+        for j in 0..6 {
+            let l = eig.eigenvalues[j];
+            let u = eig.eigenvectors.column(j);
+            if l <= tol {
+                null.set_column(c, &u);
+                c += 1;
+                continue;
+            }
+            let coef = u.dot(ww) / l;
+            for i in 0..k {
+                let gu = cols[i].dot(&u); // s v_i
+                phi[i] += gu * coef;
+                std[i] += gu * gu / (l * l);
+                row_space[i] += gu * gu / l;
+            }
+        }
+        for i in 0..k {
+            if 1.0 - row_space[i] > 1e-12 {
+                std[i] += 1e12;
+            }
+        }
+    }
+    for v in std.iter_mut() {
+        *v = v.sqrt();
+    }
+    Some(6 - c)
+}
+
+/// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
+/// triangle is overwritten with `L` (`A = L Lᵀ`). False if `A` is not positive definite.
+fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
+    for j in 0..m {
+        let mut d = a[j + j * m];
+        for q in 0..j {
+            d -= a[j + q * m] * a[j + q * m];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let l = d.sqrt();
+        a[j + j * m] = l;
+        for i in j + 1..m {
+            let mut v = a[i + j * m];
+            for q in 0..j {
+                v -= a[i + q * m] * a[j + q * m];
+            }
+            a[i + j * m] = v / l;
+        }
+    }
+    true
 }
