@@ -50,6 +50,16 @@ pub struct NmskfConfig {
     pub process_std: f64,
     /// Relative singular-value tolerance for the rank of the wrench base.
     pub rank_tol: f64,
+    /// Standard deviation `σ_φ` (N) of the prior `N(0, σ_φ²)` with which the wrench
+    /// coordinates are re-initialised at every step (eqs. 11–14, `P_φ,0|0 = σ_φ² I`).
+    /// `f64::INFINITY` (the default) eliminates `φ` exactly: only the `6 − r` wrench
+    /// components outside the span of the base are used. A finite `σ_φ` uses all six
+    /// components with `φ` marginalised (`R += σ_φ² W Ĝ Ĝᵀ Wᵀ`, `φ̂` the ridge estimate),
+    /// which penalises configurations that need implausibly large wrench coordinates:
+    /// with `φ` free, two ECs whose vertices slide together along a contact edge
+    /// explain an e-f wrench with `|φ̂| → ∞`, and the filter collapses onto that
+    /// degenerate solution (v2 → v1), losing the ability to detect a further gain.
+    pub phi_std: f64,
     /// Coulomb friction coefficient used as noise: at each contact a tangential
     /// force of standard deviation `friction · |φ̂_i|` per tangent direction acts at
     /// the contact point (V-A: ≈ 5 N at 28 N). Zero disables it.
@@ -64,6 +74,7 @@ impl NmskfConfig {
             floor_std: 1e-7,
             process_std: 1e-8,
             rank_tol: 1e-6,
+            phi_std: f64::INFINITY,
             friction: 0.0,
         }
     }
@@ -393,6 +404,13 @@ impl Nmskf {
         let k = blocks.len();
         let n = mu.len();
         let ww = *whiten * sample.wrench;
+        // Finite P_φ: all six wrench rows, φ marginalised with its prior N(0, σ_φ²).
+        let marginal = k > 0 && cfg.phi_std.is_finite() && cfg.phi_std > 0.0;
+        let ridge = if marginal {
+            1.0 / (cfg.phi_std * cfg.phi_std)
+        } else {
+            0.0
+        };
         let mut null = Matrix6::zeros();
         let mut phi = std::mem::take(&mut sc.phi);
         let mut phi_std = std::mem::take(&mut sc.phi_std);
@@ -403,6 +421,7 @@ impl Nmskf {
             sample,
             &ww,
             cfg.rank_tol,
+            ridge,
             &mut phi,
             &mut phi_std,
             &mut null,
@@ -418,7 +437,14 @@ impl Nmskf {
             }
         };
         let phi_of = |i: usize| -> f64 { phi[i] };
-        let n_w = 6 - rank;
+        // Informative equations (the n_h reported): k pose rows and 6 − r wrench rows.
+        let n_h = k + 6 - rank;
+        let n_w = if marginal {
+            null = Matrix6::identity();
+            6
+        } else {
+            6 - rank
+        };
         let m = k + n_w;
         if m == 0 {
             sc.phi = phi;
@@ -482,6 +508,18 @@ impl Nmskf {
                 }
                 // Whitened wrench noise: Nᵀ W Σ_w Wᵀ N = I.
                 sc.s[(k + r) + (k + r) * m] += 1.0;
+            }
+            // The marginalised wrench coordinates: σ_φ² (W Ĝ)(W Ĝ)ᵀ.
+            if marginal {
+                let var = cfg.phi_std * cfg.phi_std;
+                for b in blocks.iter() {
+                    let g = *whiten * base_column(b, mu, sample);
+                    for r2 in 0..6 {
+                        for r1 in 0..6 {
+                            sc.s[(k + r1) + (k + r2) * m] += var * g[r1] * g[r2];
+                        }
+                    }
+                }
             }
             // Friction: unit tangential forces at each contact point, with standard
             // deviation `friction · |φ̂_i|`, in {g} about the gripper origin.
@@ -725,7 +763,7 @@ impl Nmskf {
         }
         sc.phi = phi;
         let log_lik = -0.5 * (nis + log_det_s + m as f64 * (2.0 * std::f64::consts::PI).ln());
-        Ok(Some((nis, m, log_lik)))
+        Ok(Some((nis, n_h, log_lik)))
     }
 
     /// Free-space consistency or the wrench decomposition after an update.
@@ -773,6 +811,7 @@ impl Nmskf {
             sample,
             ww,
             self.cfg.rank_tol,
+            0.0,
             &mut phi,
             &mut std,
             &mut null,
@@ -865,6 +904,7 @@ fn decompose(
     sample: &Sample,
     ww: &Vector6<f64>,
     rank_tol: f64,
+    ridge: f64,
     phi: &mut Vec<f64>,
     std: &mut Vec<f64>,
     null: &mut Matrix6<f64>,
@@ -899,7 +939,7 @@ fn decompose(
                 c += 1;
             }
             if s > thr && s > 0.0 {
-                let coef = u.column(j).dot(ww) / s;
+                let coef = u.column(j).dot(ww) * s / (s * s + ridge);
                 for i in 0..k {
                     let v = vt[(j, i)];
                     phi[i] += v * coef;
@@ -937,7 +977,7 @@ fn decompose(
                 c += 1;
                 continue;
             }
-            let coef = u.dot(ww) / l;
+            let coef = u.dot(ww) / (l + ridge);
             for i in 0..k {
                 let gu = cols[i].dot(&u); // s v_i
                 phi[i] += gu * coef;

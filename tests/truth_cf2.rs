@@ -1,0 +1,178 @@
+//! Bayes factors in CF2 of `cube_in_corner` with the TRUE segmentation given: two v-f
+//! ECs (v1 and v2 on f1). The e-f reduced model (f2 = f1 and v2 on the edge through v1
+//! along the gripper x axis) must beat both "two independent v-f ECs" and the two
+//! hypotheses that v2 is v1 ("v2 = v1"; and "the same contact", v2 = v1 and f2 = f1,
+//! the false-alarm hypothesis of Table I) by log B > 3 on each of 20 seeds (IV-A,
+//! eqs. 25–29). The constraints are written here, independent of the library compiler.
+//!
+//! The NMSKF runs over CF1 + CF2: block 1 from CF1 onwards, block 2 added at the start
+//! of CF2 with the V-A prior (p = 0 ± l, abc from the previous NMSKF estimate ± 2,
+//! d = 0 ± √5 l). Noise: the paper's (× 5, × 50) with friction as structured noise.
+//!
+//! The wrench coordinates get the finite per-step prior σ_φ = 100 N
+//! (`NmskfConfig::phi_std`; the paper's `P_φ,0|0`). Why: in an e-f the position of v2
+//! along the edge is not observable (pose: every motion keeps the edge on the face;
+//! wrench: only `φ2 · |v2 − v1|` is), and with `φ` eliminated exactly the NMSKF drifts
+//! to v2 → v1 with `|φ̂| → 10⁵ N` — a degenerate solution under which "same contact"
+//! wins (measured: log B(e-f : same contact) ≈ −7.5 on seeds 0–4). A physical prior on
+//! the contact forces excludes it.
+
+use nalgebra::{DVector, Vector3};
+use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::model::init::vertex_face_from_wrench;
+use polyfeat::model::EcKind;
+use polyfeat::sim::{scenario, simulate, SegmentKind};
+
+/// Equalities `x[a] − x[b] = 0` over the CF state `[p1, n1, d1, p2, n2, d2]`.
+struct Equal {
+    pairs: Vec<(usize, usize)>,
+}
+
+impl Constraints for Equal {
+    fn len(&self) -> usize {
+        self.pairs.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for (r, &(a, b)) in self.pairs.iter().enumerate() {
+            res[r] = x[a] - x[b];
+            jac[r * n + a] = 1.0;
+            jac[r * n + b] = -1.0;
+        }
+    }
+}
+
+/// e-f: f2 = f1 (a, b, c, d) and v2 − v1 along the gripper x axis (equal y and z).
+fn edge_face() -> Equal {
+    Equal {
+        pairs: vec![(10, 3), (11, 4), (12, 5), (13, 6), (8, 1), (9, 2)],
+    }
+}
+
+/// v2 = v1 (faces free).
+fn same_vertex() -> Equal {
+    Equal {
+        pairs: vec![(7, 0), (8, 1), (9, 2)],
+    }
+}
+
+/// v2 = v1 and f2 = f1: the new EC is the old one (a false alarm).
+fn same_contact() -> Equal {
+    Equal {
+        pairs: vec![(7, 0), (8, 1), (9, 2), (10, 3), (11, 4), (12, 5), (13, 6)],
+    }
+}
+
+/// Re-linearise every block's noise Jacobians at the projection onto the primitive
+/// model (no reduction).
+fn relinearise(f: &mut Nmskf) {
+    let post = f.posterior();
+    let info = Information::from_posterior(&post).expect("information");
+    let lift = CfLift::new(&post.kinds);
+    let norm = Normalisation::new(&post.kinds);
+    if let Ok(p) = project(
+        &info,
+        &lift,
+        &norm,
+        &[],
+        &post.lin,
+        &ProjectionConfig::default(),
+    ) {
+        for i in 0..post.kinds.len() {
+            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
+        }
+    }
+}
+
+fn relinearise_now(k: usize) -> bool {
+    matches!(k, 4 | 9 | 19) || k % 50 == 49
+}
+
+#[test]
+fn edge_face_beats_independent_and_same_vertex_in_cf2() {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let prior = PriorConfig::default();
+    let pc = default_prior_cov(EcKind::VertexFace, &prior);
+    let mut worst = [f64::INFINITY; 3];
+    for seed in 0..20 {
+        let sim = simulate(&s, seed).expect("simulate");
+        let segs: Vec<_> = sim
+            .truth
+            .segments
+            .iter()
+            .filter(|g| g.kind == SegmentKind::Contact)
+            .cloned()
+            .collect();
+        assert_eq!(segs[1].formation, "e-f");
+        let v1 = Vector3::from(sim.truth.vertex("v1").expect("v1").position);
+        let v2 = Vector3::from(sim.truth.vertex("v2").expect("v2").position);
+        // The test's e-f constraint assumes the edge v1–v2 is along the gripper x axis.
+        assert!((v2 - v1).cross(&Vector3::x()).norm() < 1e-12);
+        let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
+        cfg.friction = 0.2;
+        cfg.phi_std = 100.0;
+        let mut f = Nmskf::new(cfg).expect("filter");
+        let cf1 = sim.segment_samples(&segs[0]);
+        let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");
+        f.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
+            .expect("add v1");
+        for (k, smp) in cf1.iter().enumerate() {
+            f.update(smp).expect("update");
+            if relinearise_now(k) {
+                relinearise(&mut f);
+            }
+        }
+        // V-A prior of the new EC: p = 0, abc from the previous estimate, d = 0.
+        let n1 = &f.blocks()[0].lin;
+        let x2 = DVector::from_vec(vec![0.0, 0.0, 0.0, n1[3], n1[4], n1[5], 0.0]);
+        f.add_contact(EcKind::VertexFace, &x2, &pc).expect("add v2");
+        for (k, smp) in sim.segment_samples(&segs[1]).iter().enumerate() {
+            f.update(smp).expect("update");
+            if relinearise_now(k) {
+                relinearise(&mut f);
+            }
+        }
+        let post = f.posterior();
+        let info = Information::from_posterior(&post).expect("information");
+        let lift = CfLift::new(&post.kinds);
+        let norm = Normalisation::new(&post.kinds);
+        let cfgp = ProjectionConfig::default();
+        let free = project(&info, &lift, &norm, &[], &post.lin, &cfgp).expect("independent");
+        let ev = |c: &Equal| {
+            let p = project(&info, &lift, &norm, &[c], &free.x, &cfgp).expect("projection");
+            assert!(p.converged, "seed {seed}: projection did not converge");
+            p
+        };
+        let ef = ev(&edge_face());
+        let sv = ev(&same_vertex());
+        let sc = ev(&same_contact());
+        assert!(free.converged);
+        // The paper's parameter counts (II-F): e-f 14 → 8 with a known edge direction.
+        assert_eq!(ef.n_params, 8);
+        let b = [
+            ef.log_evidence - free.log_evidence,
+            ef.log_evidence - sv.log_evidence,
+            ef.log_evidence - sc.log_evidence,
+        ];
+        println!(
+            "seed {seed}: log B e-f vs independent {:.1}, vs v2 = v1 {:.1}, vs same contact \
+             {:.1}; e-f v2 = ({:.1}, {:.1}, {:.1}) mm",
+            b[0],
+            b[1],
+            b[2],
+            ef.x[7] * 1e3,
+            ef.x[8] * 1e3,
+            ef.x[9] * 1e3
+        );
+        for (w, v) in worst.iter_mut().zip(b) {
+            *w = w.min(v);
+        }
+        assert!(b.iter().all(|v| *v > 3.0), "seed {seed}: log B {b:?}");
+        // The e-f estimate keeps v1's y and z for v2 and the floor for f2.
+        assert!((ef.x[8] - v2[1]).abs() < 5e-3 && (ef.x[9] - v2[2]).abs() < 5e-3);
+    }
+    println!("worst log B over 20 seeds: {worst:?}");
+}
