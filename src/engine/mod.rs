@@ -197,7 +197,6 @@ struct Cf {
 /// Selection levels, in the order they are applied.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Level {
-    Base,
     Primitive,
     Reduction,
 }
@@ -298,29 +297,35 @@ impl<'a> Engine<'a> {
         let mut created = cf.base_created.clone();
         let mut levels = Vec::new();
         if upto >= Level::Primitive {
-            if let Some((s, _)) = &cf.primitive {
-                levels.push((s, Level::Base));
-            }
+            levels.extend(cf.primitive.as_ref().map(|p| &p.0));
         }
         if upto >= Level::Reduction {
-            if let Some((s, _)) = &cf.reduction {
-                levels.push((s, Level::Primitive));
-            }
+            levels.extend(cf.reduction.as_ref().map(|r| &r.0));
         }
-        for (sel, ctx_level) in levels {
-            let ctx = self.context_with(cf, &sel.roles, &merges, &created);
-            let _ = ctx_level;
-            let h = self.hyp(sel.source);
-            if let Some(inst) = h
-                .instantiate(&ctx)
-                .into_iter()
-                .find(|i| i.name == sel.instance)
-            {
-                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
-                created.extend(creates_of(&inst));
-            }
+        for sel in levels {
+            self.reinstantiate(cf, sel, &mut merges, &mut created);
         }
         (merges, created)
+    }
+
+    /// Instantiate a selection again after the merges and created features before it,
+    /// and add its own merges and created features to them.
+    fn reinstantiate(
+        &self,
+        cf: &Cf,
+        sel: &Selected,
+        merges: &mut Vec<(String, String)>,
+        created: &mut Vec<Created>,
+    ) -> Option<Instance> {
+        let ctx = self.context_with(cf, &sel.roles, merges, created);
+        let inst = self
+            .hyp(sel.source)
+            .instantiate(&ctx)
+            .into_iter()
+            .find(|i| i.name == sel.instance)?;
+        merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
+        created.extend(creates_of(&inst));
+        Some(inst)
     }
 
     /// Feature id of every role: its key with the merges in force applied.
@@ -393,21 +398,10 @@ impl<'a> Engine<'a> {
     fn base_instances(&self, cf: &Cf) -> Vec<Instance> {
         let mut merges: Vec<(String, String)> = Vec::new();
         let mut created: Vec<Created> = Vec::new();
-        let mut out = Vec::new();
-        for sel in &cf.base {
-            let ctx = self.context_with(cf, &sel.roles, &merges, &created);
-            let h = self.hyp(sel.source);
-            if let Some(inst) = h
-                .instantiate(&ctx)
-                .into_iter()
-                .find(|i| i.name == sel.instance)
-            {
-                merges.extend(inst.merges.iter().map(|m| (m.from.clone(), m.into.clone())));
-                created.extend(creates_of(&inst));
-                out.push(inst);
-            }
-        }
-        out
+        cf.base
+            .iter()
+            .filter_map(|sel| self.reinstantiate(cf, sel, &mut merges, &mut created))
+            .collect()
     }
 
     fn evaluate(
@@ -1281,7 +1275,30 @@ fn decide(
             })
             .unwrap_or(&0)
     };
+    let false_alarm = cands[0].clone();
     let mut chosen = cands.swap_remove(pick);
+    if chosen.transition.is_some() {
+        eng.select_models(&mut chosen.cf, det)?;
+        // A gain whose most plausible model makes the new EC a copy of an existing one
+        // (same vertex on the same face after the merges) adds no contact: it is a
+        // false alarm.
+        let gain = chosen
+            .transition
+            .is_some_and(|t| lib.transitions[t].transition.kind == TransitionKind::Gain);
+        if gain {
+            let ids = eng.ids(&chosen.cf);
+            let tpl = &lib.library.templates[chosen.cf.template];
+            let pairs: Vec<Vec<&String>> = tpl
+                .contacts
+                .iter()
+                .map(|c| c.roles.iter().map(|&r| &ids[r]).collect())
+                .collect();
+            let dup = (0..pairs.len()).any(|i| (0..i).any(|j| pairs[i] == pairs[j]));
+            if dup {
+                chosen = false_alarm;
+            }
+        }
+    }
     let text = match chosen.transition {
         None => "same CF".to_string(),
         Some(tid) => {
@@ -1298,9 +1315,6 @@ fn decide(
             )
         }
     };
-    if chosen.transition.is_some() {
-        eng.select_models(&mut chosen.cf, det)?;
-    }
     Ok((chosen, text))
 }
 

@@ -256,10 +256,7 @@ impl Default for ForceProfile {
     fn default() -> Self {
         ForceProfile {
             mean: 28.0,
-            // A demonstrator rocks the load: each contact's share swings from nearly
-            // unloaded to twice the mean, so the centre of pressure sweeps the contact
-            // polygon and contact points along an edge become observable (eqs. 5–7).
-            swing: 22.0,
+            swing: 11.0,
             period: 24.0,
         }
     }
