@@ -67,6 +67,10 @@ pub struct EngineConfig {
     pub min_contact_force: f64,
     /// Coulomb friction coefficient modelled as wrench noise at each contact.
     pub friction: f64,
+    /// Second-order noise of the NMSKF's linearisation in φ (off by default: on the
+    /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
+    /// formations nor helped the recognition).
+    pub second_order: bool,
     /// Projection settings.
     pub projection: ProjectionConfig,
 }
@@ -86,6 +90,7 @@ impl Default for EngineConfig {
             reevaluate_every: 100,
             min_contact_force: 1.0,
             friction: 0.2,
+            second_order: false,
             projection: ProjectionConfig::default(),
         }
     }
@@ -791,6 +796,7 @@ pub fn run(
     let noise = cfg.filter_noise();
     let mut ncfg = NmskfConfig::new(noise);
     ncfg.friction = cfg.friction;
+    ncfg.second_order = cfg.second_order;
     let mut cf = Cf {
         template: free,
         keys: vec![],
@@ -1231,24 +1237,6 @@ fn decide(
     // face the decomposition of the wrench over the ECs is not observable (any two
     // points of the edge span the same wrenches), so a negative φ̂ of one EC does not
     // make the CF inconsistent. It is enforced on the new contact's initial fit.
-    if std::env::var("DBGE").is_ok() {
-        for c in &cands {
-            let phis: Vec<Vec<f64>> = c.infos.iter().take(3).map(|i| i.phi.clone()).collect();
-            eprintln!(
-                "det {det} cand {:?} rank {} stat {:.1} dof {} p {:.3e} phis {:?} nis {:?}",
-                c.transition,
-                c.rank,
-                c.stat,
-                c.dof,
-                p_value(c.stat, c.dof),
-                phis,
-                c.infos
-                    .iter()
-                    .map(|i| (i.nis * 10.0).round() / 10.0)
-                    .collect::<Vec<_>>()
-            );
-        }
-    }
     let alpha = eng.cfg.snis_alpha;
     let consistent: Vec<usize> = (0..cands.len())
         .filter(|&i| cands[i].stat.is_finite() && p_value(cands[i].stat, cands[i].dof) > alpha)
@@ -1492,9 +1480,6 @@ fn new_contact_prior(
         pose_std,
         eng.cfg.prior.sigma_p(),
     );
-    if std::env::var("DBGE").is_ok() {
-        eprintln!("fit at {det}: {:?}", fit);
-    }
     let fit = fit?;
     let (p, n) = (fit.p, fit.n);
     let _ = det;

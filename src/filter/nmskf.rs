@@ -60,6 +60,11 @@ pub struct NmskfConfig {
     /// explain an e-f wrench with `|φ̂| → ∞`, and the filter collapses onto that
     /// degenerate solution (v2 → v1), losing the ability to detect a further gain.
     pub phi_std: f64,
+    /// Add the second-order noise of the linearisation in φ (see `update`).
+    pub second_order: bool,
+    /// Standard deviation (N) of the load of a contact the unilateral constraint
+    /// clipped to zero in the current sample.
+    pub inactive_phi_std: f64,
     /// Coulomb friction coefficient used as noise: at each contact a tangential
     /// force of standard deviation `friction · |φ̂_i|` per tangent direction acts at
     /// the contact point (V-A: ≈ 5 N at 28 N). Zero disables it.
@@ -75,6 +80,8 @@ impl NmskfConfig {
             process_std: 1e-8,
             rank_tol: 1e-6,
             phi_std: f64::INFINITY,
+            second_order: false,
+            inactive_phi_std: 2.0,
             friction: 0.0,
         }
     }
@@ -517,6 +524,60 @@ impl Nmskf {
                     for r2 in 0..6 {
                         for r1 in 0..6 {
                             sc.s[(k + r1) + (k + r2) * m] += var * g[r1] * g[r2];
+                        }
+                    }
+                }
+            }
+            // Second-order term of the linearisation in φ: the equation uses φ̂, and
+            // the error (φ_i − φ̂_i) multiplies the geometry error of the block,
+            // NᵀW M_i δx′_i; its variance var(φ_i) · NᵀW M_i P_i M_iᵀ WᵀN is added to
+            // the equation noise. It matters where P_i is large: early after a gain and
+            // along directions the data do not observe (a vertex inside a face). An
+            // EC with φ̂_i clipped to zero by the unilateral constraint also has its
+            // own base direction, NᵀW G_i, with the variance of a barely loaded contact.
+            if cfg.second_order {
+                for (i, b) in blocks.iter().enumerate() {
+                    let model = b.kind.model();
+                    let nl = model.n_lift();
+                    sc.jac.clear();
+                    sc.jac.resize(6 * nl, 0.0);
+                    let xl = &mu.as_slice()[b.offset..b.offset + nl];
+                    model.wrench_base_from_lift_jac(xl, &sample.pose, &mut sc.jac);
+                    let active = phi_of(i) > 0.0;
+                    let var = if active {
+                        let sd = sc.phi_std.get(i).copied().unwrap_or(0.0).min(1e3);
+                        sd * sd
+                    } else {
+                        cfg.inactive_phi_std * cfg.inactive_phi_std
+                    };
+                    if var <= 0.0 {
+                        continue;
+                    }
+                    // X = NᵀW M_i (n_w × nl).
+                    let mut x = DMatrix::zeros(n_w, nl);
+                    for r in 0..n_w {
+                        for j in 0..nl {
+                            let mut acc = 0.0;
+                            for q in 0..6 {
+                                acc += ntw[(r, q)] * sc.jac[q * nl + j];
+                            }
+                            x[(r, j)] = acc;
+                        }
+                    }
+                    let pb = p.view((b.offset, b.offset), (nl, nl));
+                    let xp = &x * pb;
+                    let xpx = &xp * x.transpose();
+                    for r2 in 0..n_w {
+                        for r1 in 0..n_w {
+                            sc.s[(k + r1) + (k + r2) * m] += var * xpx[(r1, r2)];
+                        }
+                    }
+                    if !active {
+                        let g = ntw * (*whiten * base_column(&(b.kind, b.offset), mu, sample));
+                        for r2 in 0..n_w {
+                            for r1 in 0..n_w {
+                                sc.s[(k + r1) + (k + r2) * m] += var * g[r1] * g[r2];
+                            }
                         }
                     }
                 }
