@@ -845,28 +845,14 @@ pub fn run(
         if tv.transient {
             labels.push(Label::Transient);
             trace.push(t_row(f64::NAN, None));
-            decomposition.push(DecompositionRow {
-                t: s.t,
-                segment: usize::MAX,
-                phi: vec![],
-                phi_std: vec![],
-                residual_force: f64::NAN,
-                residual_moment: f64::NAN,
-            });
+            decomposition.push(DecompositionRow::empty(s.t));
             continue;
         }
         if let Some((det, snap, buf)) = deciding.as_mut() {
             buf.push(k);
             labels.push(Label::Cf(usize::MAX));
             trace.push(t_row(f64::NAN, None));
-            decomposition.push(DecompositionRow {
-                t: s.t,
-                segment: usize::MAX,
-                phi: vec![],
-                phi_std: vec![],
-                residual_force: f64::NAN,
-                residual_moment: f64::NAN,
-            });
+            decomposition.push(DecompositionRow::empty(s.t));
             if buf.len() < cfg.decision_window {
                 continue;
             }

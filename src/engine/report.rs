@@ -158,6 +158,20 @@ pub struct DecompositionRow {
     pub residual_moment: f64,
 }
 
+impl DecompositionRow {
+    /// A sample with no decomposition (a transient, or not yet decided).
+    pub fn empty(t: f64) -> Self {
+        DecompositionRow {
+            t,
+            segment: usize::MAX,
+            phi: vec![],
+            phi_std: vec![],
+            residual_force: f64::NAN,
+            residual_moment: f64::NAN,
+        }
+    }
+}
+
 /// One row of the consistency trace (what Fig. 4 shows).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TraceRow {
