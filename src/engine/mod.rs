@@ -395,6 +395,18 @@ impl<'a> Engine<'a> {
         }
     }
 
+    /// True when, after `merges`, two ECs of the CF have the same features.
+    fn duplicates_ec(&self, cf: &Cf, merges: &[(String, String)]) -> bool {
+        let ids = resolve_ids(&cf.keys, merges);
+        let tpl = &self.lib.library.templates[cf.template];
+        let pairs: Vec<Vec<&String>> = tpl
+            .contacts
+            .iter()
+            .map(|c| c.roles.iter().map(|&r| &ids[r]).collect())
+            .collect();
+        (0..pairs.len()).any(|i| (0..i).any(|j| pairs[i] == pairs[j]))
+    }
+
     fn identity(&self, cf: &Cf) -> Vec<usize> {
         (0..self.lib.library.templates[cf.template].roles.len()).collect()
     }
@@ -549,8 +561,15 @@ impl<'a> Engine<'a> {
             let prim_name = prim.as_ref().map(|p| p.1.name.clone());
             for red in &reds {
                 let mut all = cons.clone();
+                let mut mm = m.clone();
                 if let Some((_, inst)) = red {
                     all.push(inst);
+                    mm.extend(inst.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+                }
+                // A model in which two ECs become the same vertex on the same face is
+                // not a contact formation of this template.
+                if self.duplicates_ec(cf, &mm) {
+                    continue;
                 }
                 let Ok(p) = self.evaluate(cf, &info, &all) else {
                     continue;
@@ -1223,6 +1242,30 @@ fn decide(
     // face the decomposition of the wrench over the ECs is not observable (any two
     // points of the edge span the same wrenches), so a negative φ̂ of one EC does not
     // make the CF inconsistent. It is enforced on the new contact's initial fit.
+    // A gained contact must carry load: a new EC whose mean wrench coordinate over
+    // the window is below a tenth of the measured force is an artefact (friction, a
+    // rank-deficient fit), not a contact.
+    for c in cands.iter_mut() {
+        let Some(t) = c.transition else { continue };
+        if lib.transitions[t].transition.kind != TransitionKind::Gain || c.infos.is_empty() {
+            continue;
+        }
+        let k = c.cf.nmskf.n_contacts();
+        let mean_new: f64 = c
+            .infos
+            .iter()
+            .map(|i| i.phi.get(k - 1).copied().unwrap_or(0.0))
+            .sum::<f64>()
+            / c.infos.len() as f64;
+        let mean_f: f64 = buf
+            .iter()
+            .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
+            .sum::<f64>()
+            / buf.len().max(1) as f64;
+        if mean_new < (0.1 * mean_f).max(eng.cfg.min_contact_force) {
+            c.stat = f64::INFINITY;
+        }
+    }
     let alpha = eng.cfg.snis_alpha;
     let consistent: Vec<usize> = (0..cands.len())
         .filter(|&i| cands[i].stat.is_finite() && p_value(cands[i].stat, cands[i].dof) > alpha)
@@ -1260,15 +1303,8 @@ fn decide(
             .transition
             .is_some_and(|t| lib.transitions[t].transition.kind == TransitionKind::Gain);
         if gain {
-            let ids = eng.ids(&chosen.cf);
-            let tpl = &lib.library.templates[chosen.cf.template];
-            let pairs: Vec<Vec<&String>> = tpl
-                .contacts
-                .iter()
-                .map(|c| c.roles.iter().map(|&r| &ids[r]).collect())
-                .collect();
-            let dup = (0..pairs.len()).any(|i| (0..i).any(|j| pairs[i] == pairs[j]));
-            if dup {
+            let (merges, _) = eng.overlay(&chosen.cf, Level::Reduction);
+            if eng.duplicates_ec(&chosen.cf, &merges) || chosen.cf.last.is_none() {
                 chosen = false_alarm;
             }
         }
