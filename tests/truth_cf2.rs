@@ -9,13 +9,14 @@
 //! of CF2 with the V-A prior (p = 0 ± l, abc from the previous NMSKF estimate ± 2,
 //! d = 0 ± √5 l). Noise: the paper's (× 5, × 50) with friction as structured noise.
 //!
-//! The wrench coordinates get the finite per-step prior σ_φ = 100 N
-//! (`NmskfConfig::phi_std`; the paper's `P_φ,0|0`). Why: in an e-f the position of v2
-//! along the edge is not observable (pose: every motion keeps the edge on the face;
-//! wrench: only `φ2 · |v2 − v1|` is), and with `φ` eliminated exactly the NMSKF drifts
-//! to v2 → v1 with `|φ̂| → 10⁵ N` — a degenerate solution under which "same contact"
-//! wins (measured: log B(e-f : same contact) ≈ −7.5 on seeds 0–4). A physical prior on
-//! the contact forces excludes it.
+//! The filter runs with its default settings: the wrench coordinates eliminated
+//! exactly (an uninformative `P_φ`) and decomposed by non-negative least squares
+//! (unilateral contacts, eqs. 5–7). Why the sign constraint matters here: in an e-f the
+//! position of v2 along the edge is not observable (pose: every motion keeps the edge on
+//! the face; wrench: the span of the two bases does not change as v2 slides along the
+//! edge), and without it the NMSKF drifts to v2 → v1 with `|φ̂| → 10⁵ N`, a degenerate
+//! solution under which "same contact" wins (measured before the NNLS decomposition:
+//! log B(e-f : same contact) ≈ −7.5 on seeds 0–4).
 
 use nalgebra::{DVector, Vector3};
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
@@ -113,7 +114,6 @@ fn edge_face_beats_independent_and_same_vertex_in_cf2() {
         assert!((v2 - v1).cross(&Vector3::x()).norm() < 1e-12);
         let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
         cfg.friction = 0.2;
-        cfg.phi_std = 100.0;
         let mut f = Nmskf::new(cfg).expect("filter");
         let cf1 = sim.segment_samples(&segs[0]);
         let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");
