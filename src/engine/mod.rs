@@ -1154,7 +1154,7 @@ fn decide(
         {
             continue;
         }
-        let Some(cf) = transform(eng, snap, tid, buf, samples, det, None)? else {
+        let Some(cf) = transform(eng, snap, tid, buf, samples, None)? else {
             continue;
         };
         let rank = match tr.kind {
@@ -1215,7 +1215,7 @@ fn decide(
         let np_new = kinds.last().map(|k| k.model().n_params()).unwrap_or(0);
         let x_new = pr.x.rows(pr.x.len() - np_new, np_new).into_owned();
         let keys = c.cf.keys.clone();
-        let Some(mut cf2) = transform(eng, snap, tid, buf, samples, det, Some(&x_new))? else {
+        let Some(mut cf2) = transform(eng, snap, tid, buf, samples, Some(&x_new))? else {
             continue;
         };
         cf2.keys = keys;
@@ -1336,7 +1336,6 @@ fn transform(
     tid: TransitionId,
     buf: &[usize],
     samples: &[Sample],
-    det: usize,
     prior_mean: Option<&DVector<f64>>,
 ) -> Result<Option<Cf>, EngineError> {
     let lib = eng.lib;
@@ -1407,7 +1406,7 @@ fn transform(
             }
             let prior = match prior_mean {
                 Some(x) => (x.clone(), default_prior_cov(contact.ec, &eng.cfg.prior)),
-                None => match new_contact_prior(eng, snap, contact.ec, buf, samples, det) {
+                None => match new_contact_prior(eng, snap, contact.ec, buf, samples) {
                     Some(p) => p,
                     None => return Ok(None),
                 },
@@ -1437,16 +1436,15 @@ fn transform(
     }))
 }
 
-/// Prior of a new contact: the V-A covariances around an estimate read off the
-/// wrench the current model does not explain, averaged over the first buffered
-/// samples; the face normal is oriented by the approach velocity (eqs. 5–6).
+/// Prior of a new contact: the V-A covariances around the batch fit of the new
+/// contact over the first buffered samples ([`init::fit_vertex_face`]); the normal is
+/// oriented so that the new contact pushes (φ > 0, eqs. 5–7).
 fn new_contact_prior(
     eng: &Engine,
     snap: &Cf,
     kind: EcKind,
     buf: &[usize],
     samples: &[Sample],
-    det: usize,
 ) -> Option<(DVector<f64>, nalgebra::DMatrix<f64>)> {
     let cov = default_prior_cov(kind, &eng.cfg.prior);
     if kind != EcKind::VertexFace {
@@ -1504,7 +1502,6 @@ fn new_contact_prior(
     );
     let fit = fit?;
     let (p, n) = (fit.p, fit.n);
-    let _ = det;
     let s = &samples[buf[0]];
     let d = n.dot(&s.pose.transform(&p));
     let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);

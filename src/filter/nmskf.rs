@@ -967,47 +967,44 @@ fn decompose(
     std: &mut Vec<f64>,
     null: &mut Matrix6<f64>,
 ) -> Option<usize> {
-    let all: Vec<(EcKind, usize)> = blocks.iter().map(|b| (b.kind, b.offset)).collect();
-    let rank = decompose_ls(
-        whiten, &all, mu, sample, ww, rank_tol, ridge, phi, std, null,
-    )?;
+    // The (kind, offset) list on the stack: this runs for every sample.
+    const STACK: usize = 16;
+    let k = blocks.len();
+    let mut stack = [(EcKind::VertexFace, 0usize); STACK];
+    let heap: Vec<(EcKind, usize)>;
+    let all: &[(EcKind, usize)] = if k <= STACK {
+        for (slot, b) in stack.iter_mut().zip(blocks) {
+            *slot = (b.kind, b.offset);
+        }
+        &stack[..k]
+    } else {
+        heap = blocks.iter().map(|b| (b.kind, b.offset)).collect();
+        &heap
+    };
+    let rank = decompose_ls(whiten, all, mu, sample, ww, rank_tol, ridge, phi, std, null)?;
     if ridge > 0.0 || phi.iter().all(|v| *v >= 0.0) {
         return Some(rank);
     }
-    let k = blocks.len();
+    // Active set (rare: only when a coordinate came out negative).
     let mut active: Vec<usize> = (0..k).collect();
-    let (mut sp, mut ss) = (Vec::with_capacity(k), Vec::with_capacity(k));
-    loop {
-        let (imin, vmin) = active
-            .iter()
-            .enumerate()
-            .map(|(c, &i)| (c, if active.len() == k { phi[i] } else { sp[c] }))
-            .fold(
+    let (mut sp, mut ss) = (phi.clone(), std.clone());
+    let mut r = rank;
+    while active.len() > 1 {
+        let (imin, vmin) =
+            sp.iter().enumerate().fold(
                 (0, f64::INFINITY),
-                |a, (c, v)| if v < a.1 { (c, v) } else { a },
+                |a, (c, &v)| if v < a.1 { (c, v) } else { a },
             );
-        if vmin >= 0.0 || active.len() <= 1 {
+        if vmin >= 0.0 {
             break;
         }
         active.remove(imin);
         let sub: Vec<(EcKind, usize)> = active.iter().map(|&i| all[i]).collect();
-        decompose_ls(
+        r = decompose_ls(
             whiten, &sub, mu, sample, ww, rank_tol, 0.0, &mut sp, &mut ss, null,
         )?;
     }
-    if active.len() == k {
-        sp = phi.clone();
-        ss = std.clone();
-    }
     let last_negative = active.len() == 1 && sp.first().is_some_and(|v| *v < 0.0);
-    let r = if active.len() == k {
-        rank
-    } else {
-        let sub: Vec<(EcKind, usize)> = active.iter().map(|&i| all[i]).collect();
-        decompose_ls(
-            whiten, &sub, mu, sample, ww, rank_tol, 0.0, &mut sp, &mut ss, null,
-        )?
-    };
     for i in 0..k {
         phi[i] = 0.0;
         std[i] = 1e6;
