@@ -62,9 +62,6 @@ pub struct NmskfConfig {
     pub phi_std: f64,
     /// Add the second-order noise of the linearisation in φ (see `update`).
     pub second_order: bool,
-    /// Standard deviation (N) of the load of a contact the unilateral constraint
-    /// clipped to zero in the current sample.
-    pub inactive_phi_std: f64,
     /// Coulomb friction coefficient used as noise: at each contact a tangential
     /// force of standard deviation `friction · |φ̂_i|` per tangent direction acts at
     /// the contact point (V-A: ≈ 5 N at 28 N). Zero disables it.
@@ -81,7 +78,6 @@ impl NmskfConfig {
             rank_tol: 1e-6,
             phi_std: f64::INFINITY,
             second_order: false,
-            inactive_phi_std: 2.0,
             friction: 0.0,
         }
     }
@@ -113,6 +109,10 @@ pub struct UpdateInfo {
     pub nis: f64,
     /// Number of scalar equations `n_h` (pose equations + wrench rank complement).
     pub n_h: usize,
+    /// The part of `nis` due to the pose equations alone (their own NIS, with one
+    /// degree of freedom per EC); the rest is the wrench equations' given the poses.
+    /// A lost contact shows here, a gained one in the rest.
+    pub nis_pose: f64,
     /// `log p(η)` of the sample: contribution to the NMSKF log marginal likelihood.
     pub log_likelihood: f64,
     /// Wrench decomposition (eq. 30): `φ̂` per EC after the update.
@@ -154,6 +154,11 @@ pub struct Nmskf {
     blocks: Vec<Block>,
     mu: DVector<f64>,
     p: DMatrix<f64>,
+    /// Joint lifted prior (block-diagonal over the ECs unless faces were tied).
+    prior_mu: DVector<f64>,
+    prior_p: DMatrix<f64>,
+    /// Pairs of ECs whose faces are tied (see [`Nmskf::tie_faces`]).
+    ties: Vec<(usize, usize)>,
     log_evidence: f64,
     scratch: Scratch,
 }
@@ -181,7 +186,24 @@ struct Scratch {
     phi_std: Vec<f64>,
     /// Solve buffer.
     tmp: Vec<f64>,
+    /// NIS of the pose rows of the last update.
+    nis_pose: f64,
+    /// `(kind, offset)` of every block.
+    keys: Vec<(EcKind, usize)>,
+    /// Whitened row operators `u` of the dense (wrench and sign) rows.
+    urows: Vec<Vector6<f64>>,
+    /// ECs with an active sign constraint.
+    neg: Vec<usize>,
+    /// Friction groups: (normal, tangent axes, friction wrench per axis).
+    friction: Vec<FrictionGroup>,
 }
+
+/// Contacts sharing a face normal: their friction forces are correlated.
+type FrictionGroup = (
+    nalgebra::Vector3<f64>,
+    [nalgebra::Vector3<f64>; 2],
+    [Vector6<f64>; 2],
+);
 
 /// Up to this many ECs the wrench base is decomposed with a fixed-size (stack) SVD.
 const MAX_FIXED: usize = 6;
@@ -243,6 +265,9 @@ impl Nmskf {
             blocks: Vec::new(),
             mu: DVector::zeros(0),
             p: DMatrix::zeros(0, 0),
+            prior_mu: DVector::zeros(0),
+            prior_p: DMatrix::zeros(0, 0),
+            ties: Vec::new(),
             log_evidence: 0.0,
             scratch: Scratch::default(),
         })
@@ -323,6 +348,14 @@ impl Nmskf {
         p.view_mut((off, off), (nl, nl)).copy_from(&p_b);
         self.mu = mu;
         self.p = p;
+        let mut pm = DVector::zeros(n);
+        pm.rows_mut(0, off).copy_from(&self.prior_mu);
+        pm.rows_mut(off, nl).copy_from(&mu_b);
+        let mut pp = DMatrix::zeros(n, n);
+        pp.view_mut((0, 0), (off, off)).copy_from(&self.prior_p);
+        pp.view_mut((off, off), (nl, nl)).copy_from(&p_b);
+        self.prior_mu = pm;
+        self.prior_p = pp;
         self.blocks.push(Block {
             kind,
             offset: off,
@@ -348,9 +381,94 @@ impl Nmskf {
             .clone()
             .remove_rows(b.offset, nl)
             .remove_columns(b.offset, nl);
+        self.prior_mu = self.prior_mu.clone().remove_rows(b.offset, nl);
+        self.prior_p = self
+            .prior_p
+            .clone()
+            .remove_rows(b.offset, nl)
+            .remove_columns(b.offset, nl);
+        self.ties.retain(|&(a, b)| a != i && b != i);
+        for t in self.ties.iter_mut() {
+            t.0 -= usize::from(t.0 > i);
+            t.1 -= usize::from(t.1 > i);
+        }
         for bj in self.blocks.iter_mut().skip(i) {
             bj.offset -= nl;
         }
+    }
+
+    /// Tie the faces of two v-f ECs `i` and `j` (two vertices on one environment face,
+    /// II-F: `a_j = a_i, …, d_j = d_i`), once a hypothesis with that reduction is
+    /// selected. In the lift these are linear equalities between the `n` and `d`
+    /// entries of the two blocks, processed as noise-free measurements (standard
+    /// deviations `sigma_n`, `sigma_d`: a tight Gaussian tie that keeps `P` invertible).
+    ///
+    /// The tie conditions the lifted prior in the same way, so the data information
+    /// `P′⁻¹ − P′₀⁻¹` handed to the IEKF (and every Bayes factor computed from it)
+    /// is unchanged: the tie improves the estimate and its linearisation (a face seen
+    /// by one pose equation of a vertex that only slides in it is otherwise unobserved)
+    /// without counting as evidence for the hypothesis that introduced it.
+    pub fn tie_faces(
+        &mut self,
+        i: usize,
+        j: usize,
+        sigma_n: f64,
+        sigma_d: f64,
+    ) -> Result<(), FilterError> {
+        let (Some(bi), Some(bj)) = (self.blocks.get(i), self.blocks.get(j)) else {
+            return Err(FilterError::Dimension {
+                what: "EC index of a face tie",
+                expected: self.blocks.len(),
+                found: i.max(j),
+            });
+        };
+        if i == j || bi.kind != EcKind::VertexFace || bj.kind != EcKind::VertexFace {
+            return Err(FilterError::Dimension {
+                what: "face tie (two distinct v-f ECs)",
+                expected: 2,
+                found: usize::from(bi.kind == EcKind::VertexFace)
+                    + usize::from(bj.kind == EcKind::VertexFace && i != j),
+            });
+        }
+        let (oi, oj) = (bi.offset + 9, bj.offset + 9);
+        let n = self.mu.len();
+        for r in 0..4 {
+            let sigma = if r < 3 { sigma_n } else { sigma_d };
+            let var = sigma * sigma;
+            for (mu, p) in [
+                (&mut self.mu, &mut self.p),
+                (&mut self.prior_mu, &mut self.prior_p),
+            ] {
+                // Scalar update with a = e_{oi+r} − e_{oj+r}.
+                let pa = p.column(oi + r) - p.column(oj + r);
+                let s = pa[oi + r] - pa[oj + r] + var;
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(FilterError::NotPositiveDefinite {
+                        what: "face tie innovation",
+                        dim: 1,
+                    });
+                }
+                let innov = mu[oj + r] - mu[oi + r];
+                *mu += &pa * (innov / s);
+                // P − (P a)(P a)ᵀ / s: the optimal-gain Joseph form, kept symmetric.
+                for c in 0..n {
+                    for q in 0..n {
+                        p[(q, c)] -= pa[q] * pa[c] / s;
+                    }
+                }
+                let sym = (&*p + p.transpose()) * 0.5;
+                *p = sym;
+            }
+        }
+        let li = self.blocks[i].lin.clone();
+        self.blocks[j].lin[3..7].copy_from_slice(&li[3..7]);
+        self.ties.push((i.min(j), i.max(j)));
+        Ok(())
+    }
+
+    /// Whether the faces of ECs `i` and `j` are tied.
+    pub fn tied(&self, i: usize, j: usize) -> bool {
+        self.ties.contains(&(i.min(j), i.max(j)))
     }
 
     /// Set the minimal linearisation point of EC `i` (typically the latest IEKF
@@ -389,7 +507,10 @@ impl Nmskf {
             });
         }
         match self.step(sample)? {
-            None => Ok(self.info(sample, 0.0, 0, 0.0)),
+            None => {
+                self.scratch.nis_pose = 0.0;
+                Ok(self.info(sample, 0.0, 0, 0.0))
+            }
             Some((nis, m, log_lik)) => {
                 self.log_evidence += log_lik;
                 Ok(self.info(sample, nis, m, log_lik))
@@ -421,9 +542,14 @@ impl Nmskf {
         let mut null = Matrix6::zeros();
         let mut phi = std::mem::take(&mut sc.phi);
         let mut phi_std = std::mem::take(&mut sc.phi_std);
-        let rank = decompose(
+        let mut keys = std::mem::take(&mut sc.keys);
+        keys.clear();
+        keys.extend(blocks.iter().map(|b| (b.kind, b.offset)));
+        // Bilateral least squares (no sign constraint): the linearisation point of the
+        // wrench equations.
+        let rank = decompose_ls(
             whiten,
-            blocks,
+            &keys,
             mu,
             sample,
             &ww,
@@ -433,18 +559,19 @@ impl Nmskf {
             &mut phi_std,
             &mut null,
         );
-        sc.phi_std = phi_std;
         let rank = match rank {
             Some(r) => r,
             None => {
                 sc.phi = phi;
+                sc.phi_std = phi_std;
+                sc.keys = keys;
                 return Err(FilterError::NonFinite {
                     what: "wrench base decomposition",
                 });
             }
         };
-        let phi_of = |i: usize| -> f64 { phi[i] };
-        // Informative equations (the n_h reported): k pose rows and 6 − r wrench rows.
+        // Tested equations (the n_h reported): k pose rows and the 6 − r wrench rows
+        // outside the span of the base.
         let n_h = k + 6 - rank;
         let n_w = if marginal {
             null = Matrix6::identity();
@@ -452,9 +579,46 @@ impl Nmskf {
         } else {
             6 - rank
         };
-        let m = k + n_w;
+        // Active sign constraints (eqs. 5–7): an identifiable wrench coordinate that
+        // came out negative. Each adds the pseudo-measurement φ_i(x′) = 0, with φ_i(x′)
+        // the least-squares coordinate as a function of the geometry,
+        // φ = (W Ĝ)⁺ W w, so dφ_i = −(W Ĝ)⁺_i W Σ_j φ̂_j dG_j: the contact points move
+        // until the centre of pressure lies between them. These rows update the state
+        // but are not part of the consistency test (an active inequality is not an
+        // equation with Gaussian noise), so they come last.
+        let mut urows = std::mem::take(&mut sc.urows);
+        urows.clear();
+        for r in 0..n_w {
+            urows.push(null.column(r).into_owned());
+        }
+        let mut neg = std::mem::take(&mut sc.neg);
+        neg.clear();
+        if !marginal {
+            neg.extend((0..k).filter(|&i| phi[i] < 0.0 && phi_std[i] < 1e5));
+        }
+        if !neg.is_empty() {
+            let mut gw = DMatrix::zeros(6, k);
+            for (i, key) in keys.iter().enumerate() {
+                gw.set_column(i, &(*whiten * base_column(key, mu, sample)));
+            }
+            match gw.pseudo_inverse(1e-12) {
+                Ok(pinv) => {
+                    for &i in neg.iter() {
+                        urows.push(pinv.row(i).transpose().fixed_rows::<6>(0).into_owned());
+                    }
+                }
+                Err(_) => neg.clear(),
+            }
+        }
+        let n_s = neg.len();
+        let nd = n_w + n_s;
+        let m = k + nd;
         if m == 0 {
             sc.phi = phi;
+            sc.phi_std = phi_std;
+            sc.keys = keys;
+            sc.urows = urows;
+            sc.neg = neg;
             return Ok(None);
         }
         sc.h.clear();
@@ -482,9 +646,9 @@ impl Nmskf {
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
             sc.a[i * 6..i * 6 + 6].copy_from_slice(dz.as_slice());
         }
-        // Wrench rows `Nᵀ W (w − Σ φ̂_i G_i(x′_i))`.
-        if n_w > 0 {
-            let ntw = null.transpose() * *whiten; // rows 0..n_w are Nᵀ W
+        // Dense rows `uᵀ W (w − Σ φ̂_i G_i(x′_i))`: u a column of N (wrench equation,
+        // value uᵀ W w since Nᵀ W Ĝ = 0) or a row of (W Ĝ)⁺ (sign constraint, value φ̂_i).
+        if nd > 0 {
             let mut dgz = Matrix6::zeros();
             for (i, b) in blocks.iter().enumerate() {
                 let model = b.kind.model();
@@ -493,28 +657,40 @@ impl Nmskf {
                 sc.jac.resize(6 * nl, 0.0);
                 let xl = &mu.as_slice()[b.offset..b.offset + nl];
                 model.wrench_base_from_lift_jac(xl, &sample.pose, &mut sc.jac);
-                let ph = phi_of(i);
-                for r in 0..n_w {
+                let ph = phi[i];
+                // A sign row moves where the forces act (the moment arms, `N = n pᵀ`),
+                // not their directions: the faces are the pose equations' business.
+                let arms = match b.kind {
+                    EcKind::VertexFace | EcKind::FaceVertex => 9,
+                    EcKind::EdgeEdge => nl,
+                };
+                for (r, u) in urows.iter().enumerate() {
+                    let uw = whiten.transpose() * u; // (uᵀ W)ᵀ
                     let base = (k + r) * n + b.offset;
-                    for j in 0..nl {
+                    let cols = if r < n_w { nl } else { arms };
+                    for j in 0..cols {
                         let mut acc = 0.0;
                         for q in 0..6 {
-                            acc += ntw[(r, q)] * sc.jac[q * nl + j];
+                            acc += uw[q] * sc.jac[q * nl + j];
                         }
                         sc.h[base + j] = acc * (-ph);
                     }
                 }
                 dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * ph;
             }
-            let dzp = -(ntw * dgz);
-            for r in 0..n_w {
-                sc.e0[k + r] = null.column(r).dot(&ww);
+            for (r, u) in urows.iter().enumerate() {
+                let uw = whiten.transpose() * u;
+                let dzp = -(dgz.transpose() * uw);
+                // uᵀ W w: for a sign row this is φ̂_i itself.
+                sc.e0[k + r] = u.dot(&ww);
                 sc.span.push((0, n));
                 for q in 0..6 {
-                    sc.a[(k + r) * 6 + q] = dzp[(r, q)];
+                    sc.a[(k + r) * 6 + q] = dzp[q];
                 }
-                // Whitened wrench noise: Nᵀ W Σ_w Wᵀ N = I.
-                sc.s[(k + r) + (k + r) * m] += 1.0;
+                // Whitened wrench noise: uᵀ W Σ_w Wᵀ u′ = uᵀ u′.
+                for (r2, u2) in urows.iter().enumerate() {
+                    sc.s[(k + r) + (k + r2) * m] += u.dot(u2);
+                }
             }
             // The marginalised wrench coordinates: σ_φ² (W Ĝ)(W Ĝ)ᵀ.
             if marginal {
@@ -530,11 +706,9 @@ impl Nmskf {
             }
             // Second-order term of the linearisation in φ: the equation uses φ̂, and
             // the error (φ_i − φ̂_i) multiplies the geometry error of the block,
-            // NᵀW M_i δx′_i; its variance var(φ_i) · NᵀW M_i P_i M_iᵀ WᵀN is added to
+            // uᵀW M_i δx′_i; its variance var(φ_i) · uᵀW M_i P_i M_iᵀ Wᵀu is added to
             // the equation noise. It matters where P_i is large: early after a gain and
-            // along directions the data do not observe (a vertex inside a face). An
-            // EC with φ̂_i clipped to zero by the unilateral constraint also has its
-            // own base direction, NᵀW G_i, with the variance of a barely loaded contact.
+            // along directions the data do not observe (a vertex inside a face).
             if cfg.second_order {
                 for (i, b) in blocks.iter().enumerate() {
                     let model = b.kind.model();
@@ -543,23 +717,19 @@ impl Nmskf {
                     sc.jac.resize(6 * nl, 0.0);
                     let xl = &mu.as_slice()[b.offset..b.offset + nl];
                     model.wrench_base_from_lift_jac(xl, &sample.pose, &mut sc.jac);
-                    let active = phi_of(i) > 0.0;
-                    let var = if active {
-                        let sd = sc.phi_std.get(i).copied().unwrap_or(0.0).min(1e3);
-                        sd * sd
-                    } else {
-                        cfg.inactive_phi_std * cfg.inactive_phi_std
-                    };
+                    let sd = phi_std.get(i).copied().unwrap_or(0.0).min(1e3);
+                    let var = sd * sd;
                     if var <= 0.0 {
                         continue;
                     }
-                    // X = NᵀW M_i (n_w × nl).
-                    let mut x = DMatrix::zeros(n_w, nl);
-                    for r in 0..n_w {
+                    // X = uᵀW M_i (nd × nl).
+                    let mut x = DMatrix::zeros(nd, nl);
+                    for (r, u) in urows.iter().enumerate() {
+                        let uw = whiten.transpose() * u;
                         for j in 0..nl {
                             let mut acc = 0.0;
                             for q in 0..6 {
-                                acc += ntw[(r, q)] * sc.jac[q * nl + j];
+                                acc += uw[q] * sc.jac[q * nl + j];
                             }
                             x[(r, j)] = acc;
                         }
@@ -567,24 +737,24 @@ impl Nmskf {
                     let pb = p.view((b.offset, b.offset), (nl, nl));
                     let xp = &x * pb;
                     let xpx = &xp * x.transpose();
-                    for r2 in 0..n_w {
-                        for r1 in 0..n_w {
+                    for r2 in 0..nd {
+                        for r1 in 0..nd {
                             sc.s[(k + r1) + (k + r2) * m] += var * xpx[(r1, r2)];
-                        }
-                    }
-                    if !active {
-                        let g = ntw * (*whiten * base_column(&(b.kind, b.offset), mu, sample));
-                        for r2 in 0..n_w {
-                            for r1 in 0..n_w {
-                                sc.s[(k + r1) + (k + r2) * m] += var * g[r1] * g[r2];
-                            }
                         }
                     }
                 }
             }
-            // Friction: unit tangential forces at each contact point, with standard
-            // deviation `friction · |φ̂_i|`, in {g} about the gripper origin.
+            // Friction (V-A: ≈ 5 N at 28 N): at a sliding contact a tangential force of
+            // magnitude `μ φ_i` in a direction the model does not know, i.e. a variance
+            // `μ² φ_i² / 2` per tangent axis. Contacts on one face slide together (the
+            // object moves as a rigid body, mostly translating along the face), so their
+            // friction forces are taken fully correlated: one random tangential force per
+            // face direction, distributed over its contacts in proportion to their
+            // loads. Contacts on different faces are independent.
             if cfg.friction > 0.0 {
+                let f_total = sample.wrench.fixed_rows::<3>(0).norm();
+                let mut groups = std::mem::take(&mut sc.friction);
+                groups.clear();
                 for (i, b) in blocks.iter().enumerate() {
                     let model = b.kind.model();
                     let g = model.wrench_base(&b.lin, &sample.pose);
@@ -593,33 +763,49 @@ impl Nmskf {
                         continue;
                     }
                     let u = u.normalize();
+                    // One contact's friction cannot exceed μ times the measured force; a
+                    // contact pulling (φ̂ < 0) carries none.
+                    let sig = cfg.friction
+                        * phi[i].max(0.0).min(f_total)
+                        * std::f64::consts::FRAC_1_SQRT_2;
+                    if sig <= 0.0 {
+                        continue;
+                    }
                     let c = sample
                         .pose
                         .inverse_transform(&model.contact_point_world(&b.lin, &sample.pose));
-                    let a = if u[0].abs() < 0.9 {
-                        nalgebra::Vector3::x()
-                    } else {
-                        nalgebra::Vector3::y()
+                    let gi = match groups.iter().position(|(n, _, _)| n.dot(&u) > 0.99) {
+                        Some(gi) => gi,
+                        None => {
+                            let a = if u[0].abs() < 0.9 {
+                                nalgebra::Vector3::x()
+                            } else {
+                                nalgebra::Vector3::y()
+                            };
+                            let t1 = u.cross(&a).normalize();
+                            let t2 = u.cross(&t1);
+                            groups.push((u, [t1, t2], [Vector6::zeros(); 2]));
+                            groups.len() - 1
+                        }
                     };
-                    let t1 = u.cross(&a).normalize();
-                    let t2 = u.cross(&t1);
-                    // |f_t| ≤ μ φ, and one contact's friction cannot exceed μ times the
-                    // whole measured force: half of that bound per tangential axis (a
-                    // friction force spread over the disc of radius μ φ).
-                    let f_total = sample.wrench.fixed_rows::<3>(0).norm();
-                    let sig = 0.5 * cfg.friction * phi_of(i).abs().min(f_total);
-                    let var = sig * sig;
-                    for t in [t1, t2] {
-                        let mm = c.cross(&t);
-                        let col = Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]);
-                        let dc = ntw * col;
-                        for r2 in 0..n_w {
-                            for r1 in 0..n_w {
-                                sc.s[(k + r1) + (k + r2) * m] += var * dc[r1] * dc[r2];
+                    let (_, ts, cols) = &mut groups[gi];
+                    for (t, col) in ts.iter().zip(cols.iter_mut()) {
+                        let mm = c.cross(t);
+                        *col += Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]) * sig;
+                    }
+                }
+                for (_, _, cols) in groups.iter() {
+                    for col in cols {
+                        let col = *whiten * col;
+                        for (r2, u2) in urows.iter().enumerate() {
+                            let d2 = u2.dot(&col);
+                            for (r1, u1) in urows.iter().enumerate() {
+                                sc.s[(k + r1) + (k + r2) * m] += u1.dot(&col) * d2;
                             }
                         }
                     }
                 }
+                sc.friction = groups;
             }
         }
         // Pose noise: A Σ_pose Aᵀ.
@@ -664,7 +850,7 @@ impl Nmskf {
             let (_, wcols) = sc.ph.split_at_mut(k * n);
             for j in 0..n {
                 let pc = &pm[j * n..(j + 1) * n];
-                for r in 0..n_w {
+                for r in 0..nd {
                     let hj = sc.h[(k + r) * n + j];
                     if hj == 0.0 {
                         continue;
@@ -700,7 +886,10 @@ impl Nmskf {
                 dim: m,
             });
         }
-        let log_det_s: f64 = 2.0 * (0..m).map(|i| sc.s[i + i * m].ln()).sum::<f64>();
+        // The tested rows come first: their NIS and likelihood are those of the leading
+        // block of the Cholesky factor.
+        let tested = if marginal { m } else { k + n_w };
+        let log_det_s: f64 = 2.0 * (0..tested).map(|i| sc.s[i + i * m].ln()).sum::<f64>();
         // y = L⁻¹ ν with ν = −e(µ).
         sc.tmp.clear();
         sc.tmp.extend(sc.e0.iter().map(|v| -v));
@@ -711,7 +900,8 @@ impl Nmskf {
             }
             sc.tmp[r] = v / sc.s[r + r * m];
         }
-        let nis: f64 = sc.tmp.iter().map(|v| v * v).sum();
+        let nis: f64 = sc.tmp[..tested].iter().map(|v| v * v).sum();
+        sc.nis_pose = sc.tmp[..k].iter().map(|v| v * v).sum();
         // V = P Hᵀ L⁻ᵀ, in place, column by column.
         for r in 0..m {
             let (done, rest) = sc.ph.split_at_mut(r * n);
@@ -827,7 +1017,11 @@ impl Nmskf {
             }
         }
         sc.phi = phi;
-        let log_lik = -0.5 * (nis + log_det_s + m as f64 * (2.0 * std::f64::consts::PI).ln());
+        sc.phi_std = phi_std;
+        sc.keys = keys;
+        sc.urows = urows;
+        sc.neg = neg;
+        let log_lik = -0.5 * (nis + log_det_s + tested as f64 * (2.0 * std::f64::consts::PI).ln());
         Ok(Some((nis, n_h, log_lik)))
     }
 
@@ -843,6 +1037,7 @@ impl Nmskf {
             return UpdateInfo {
                 nis,
                 n_h: 6,
+                nis_pose: 0.0,
                 log_likelihood: ll,
                 phi: vec![],
                 phi_std: vec![],
@@ -857,6 +1052,7 @@ impl Nmskf {
         UpdateInfo {
             nis,
             n_h,
+            nis_pose: self.scratch.nis_pose,
             log_likelihood: log_lik,
             phi,
             phi_std,
@@ -899,20 +1095,12 @@ impl Nmskf {
 
     /// The lifted posterior for the IEKF projection (eq. 18).
     pub fn posterior(&self) -> LiftedPosterior {
-        let n = self.mu.len();
         let np: usize = self.blocks.iter().map(|b| b.prior_x.len()).sum();
-        let mut prior_mu = DVector::zeros(n);
-        let mut prior_p = DMatrix::zeros(n, n);
         let mut prior_x = DVector::zeros(np);
         let mut prior_px = DMatrix::zeros(np, np);
         let mut lin = DVector::zeros(np);
         let mut o = 0;
         for b in &self.blocks {
-            let nl = b.prior_mu.len();
-            prior_mu.rows_mut(b.offset, nl).copy_from(&b.prior_mu);
-            prior_p
-                .view_mut((b.offset, b.offset), (nl, nl))
-                .copy_from(&b.prior_p);
             let k = b.prior_x.len();
             prior_x.rows_mut(o, k).copy_from(&b.prior_x);
             prior_px.view_mut((o, o), (k, k)).copy_from(&b.prior_px);
@@ -923,8 +1111,8 @@ impl Nmskf {
             kinds: self.blocks.iter().map(|b| b.kind).collect(),
             mu: self.mu.clone(),
             p: self.p.clone(),
-            prior_mu,
-            prior_p,
+            prior_mu: self.prior_mu.clone(),
+            prior_p: self.prior_p.clone(),
             prior_x,
             prior_px,
             lin,
