@@ -39,6 +39,10 @@ use report::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 use std::collections::{BTreeMap, VecDeque};
 
+/// Standard deviation of a face tie in the NMSKF (normal components and offset, m):
+/// tight against every posterior uncertainty here, loose enough to keep `P` invertible.
+const FACE_TIE_STD: f64 = 1e-4;
+
 /// Settings of the pipeline. [`EngineConfig::from_library`] takes the priors and
 /// statistical settings the library declares.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -628,8 +632,33 @@ impl<'a> Engine<'a> {
             for (k, v) in &evidence {
                 cf.evidence.insert(k.clone(), *v);
             }
+            self.tie_shared_faces(cf)?;
             self.relinearise(cf, &proj);
             cf.last = Some(proj);
+        }
+        Ok(())
+    }
+
+    /// Tie, in the NMSKF, the faces of v-f ECs that the selected models merged into
+    /// one (II-F; see [`Nmskf::tie_faces`]): the estimate and its linearisation follow
+    /// the model in force, the data information (and so every Bayes factor) does not
+    /// change. A tie stays when a later switch un-merges the faces.
+    fn tie_shared_faces(&self, cf: &mut Cf) -> Result<(), FilterError> {
+        let ids = self.ids(cf);
+        let t = &self.lib.library.templates[cf.template];
+        let face = |c: &crate::library::Contact| -> Option<&String> {
+            (c.ec == EcKind::VertexFace)
+                .then(|| c.roles.get(1).and_then(|&r| ids.get(r)))
+                .flatten()
+        };
+        for (j, cj) in t.contacts.iter().enumerate() {
+            let Some(fj) = face(cj) else { continue };
+            let first = t.contacts[..j].iter().position(|ci| face(ci) == Some(fj));
+            if let Some(i) = first {
+                if !cf.nmskf.tied(i, j) {
+                    cf.nmskf.tie_faces(i, j, FACE_TIE_STD, FACE_TIE_STD)?;
+                }
+            }
         }
         Ok(())
     }
@@ -977,12 +1006,20 @@ pub fn run(
     // Close the last CF (or a pending decision: the window ran out).
     if let Some((det, snap, buf)) = deciding.take() {
         let mut c = snap;
+        let idx = cf_index(&records);
         for &ks in &buf {
             let info = c.nmskf.update(&samples[ks])?;
             trace[ks].nis = info.nis;
+            decomposition[ks] = DecompositionRow {
+                t: samples[ks].t,
+                segment: idx,
+                phi: info.phi.clone(),
+                phi_std: info.phi_std.clone(),
+                residual_force: info.residual[0],
+                residual_moment: info.residual[1],
+            };
         }
         eng.select_models(&mut c, det)?;
-        let idx = cf_index(&records);
         for l in labels.iter_mut() {
             if *l == Label::Cf(usize::MAX) {
                 *l = Label::Cf(idx);
