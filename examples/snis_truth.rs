@@ -1,0 +1,246 @@
+//! Measures issue 2's SNIS requirement (not yet met, so this is a measurement and not
+//! a test): `cargo run --release --example snis_truth`.
+//!
+//! SNIS (eq. 23, m = 6, boundary 0.5 %) with the TRUE contact model of every segment
+//! (automatic segmentation belongs to the pipeline): on `cube_in_corner` (gains only)
+//! and `contact_loss` (gains, losses, free space), over 20 seeds,
+//! - the model of the previous segment fires within 6 samples after every true
+//!   transition (a gain shows in the wrench, a loss in the pose equation), and
+//! - the true model never fires inside a contact or free-space segment.
+//!
+//! The filter runs as the pipeline runs it: the paper's noise (pose × 5, wrench × 50),
+//! friction as structured noise, estimates frozen during the transient after a
+//! transition, a new EC started from the V-A prior (vertex 0 ± l; a known face from
+//! its current estimate, a new face from the direction of the unexplained force),
+//! the noise Jacobians re-linearised at the projection onto the primitive model.
+
+use nalgebra::DVector;
+use polyfeat::filter::consistency::Snis;
+use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::model::init::vertex_face_from_wrench;
+use polyfeat::model::EcKind;
+use polyfeat::sim::{scenario, simulate, SegmentKind, TruthContact};
+
+const M: usize = 6;
+const ALPHA: f64 = 0.005;
+const TIE: f64 = 1e-4;
+
+/// `--verbose`: one line per segment.
+fn verbose() -> bool {
+    std::env::args().any(|a| a == "--verbose")
+}
+
+/// Equalities `x[a] = x[b]` over the CF's primitive parameters.
+struct Equal(Vec<(usize, usize)>);
+
+impl Constraints for Equal {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for (r, &(a, b)) in self.0.iter().enumerate() {
+            res[r] = x[a] - x[b];
+            jac[r * n + a] = 1.0;
+            jac[r * n + b] = -1.0;
+        }
+    }
+}
+
+/// Re-linearise the noise Jacobians at the IEKF projection onto the true model: the
+/// primitive v-f ECs with the tied faces equal (eqs. 19–22).
+fn relinearise(f: &mut Nmskf, ties: &[(usize, usize)]) {
+    if f.n_contacts() == 0 {
+        return;
+    }
+    let post = f.posterior();
+    let Ok(info) = Information::from_posterior(&post) else {
+        return;
+    };
+    let lift = CfLift::new(&post.kinds);
+    let norm = Normalisation::new(&post.kinds);
+    let eq = Equal(
+        ties.iter()
+            .flat_map(|&(i, j)| (3..7).map(move |r| (7 * j + r, 7 * i + r)))
+            .collect(),
+    );
+    let start = post.lin.clone();
+    let cons: Vec<&dyn Constraints> = if ties.is_empty() { vec![] } else { vec![&eq] };
+    if let Ok(p) = project(
+        &info,
+        &lift,
+        &norm,
+        &cons,
+        &start,
+        &ProjectionConfig::default(),
+    ) {
+        for i in 0..post.kinds.len() {
+            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
+        }
+    }
+}
+
+/// Per scenario: (fires inside segments, samples tested, missed transitions,
+/// worst detection delay, worst SNIS / boundary inside a segment).
+#[derive(Debug, Default)]
+struct Tally {
+    fires: usize,
+    tested: usize,
+    missed: usize,
+    transitions: usize,
+    worst_delay: usize,
+    worst_ratio: f64,
+    where_worst: String,
+}
+
+fn run(name: &str, seed: u64, t: &mut Tally) {
+    let s = scenario(name).expect("scenario");
+    let sim = simulate(&s, seed).expect("simulate");
+    let prior = PriorConfig::default();
+    let pc = default_prior_cov(EcKind::VertexFace, &prior);
+    let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
+    cfg.friction = 0.2;
+    let mut f = Nmskf::new(cfg).expect("filter");
+    let mut held: Vec<TruthContact> = Vec::new();
+    let mut ties: Vec<(usize, usize)> = Vec::new();
+    let mut snis = Snis::new(M, ALPHA);
+    let segs = &sim.truth.segments;
+    let mut i = 0;
+    let mut since = 0usize;
+    for (si, seg) in segs.iter().enumerate() {
+        if seg.contacts != held {
+            // A transition at seg.start: the old model must fire within M samples.
+            if si > 0 {
+                t.transitions += 1;
+                let mut g = f.clone();
+                let mut sn = snis.clone();
+                let mut delay = None;
+                for (d, smp) in sim.samples[seg.start..].iter().take(M).enumerate() {
+                    let u = g.update(smp).expect("update");
+                    if sn.push(u.nis, u.n_h).fired {
+                        delay = Some(d);
+                        break;
+                    }
+                }
+                match delay {
+                    Some(d) => t.worst_delay = t.worst_delay.max(d),
+                    None => {
+                        t.missed += 1;
+                        println!("{name} seed {seed}: transition at {} missed", seg.start);
+                    }
+                }
+            }
+            // Change the model: losses first, then gains.
+            let mut k = 0;
+            while k < held.len() {
+                if seg.contacts.contains(&held[k]) {
+                    k += 1;
+                } else {
+                    held.remove(k);
+                    f.remove_contact(k);
+                    ties.retain(|&(a, b)| a != k && b != k);
+                    for t in ties.iter_mut() {
+                        t.0 -= usize::from(t.0 > k);
+                        t.1 -= usize::from(t.1 > k);
+                    }
+                }
+            }
+            // Gains wait for the first sample after the transient (frozen estimates).
+            let first = segs[si..]
+                .iter()
+                .find(|g| g.kind != SegmentKind::Transient)
+                .map(|g| g.start)
+                .unwrap_or(seg.start);
+            for c in &seg.contacts {
+                if held.contains(c) {
+                    continue;
+                }
+                let smp = &sim.samples[first];
+                let r = f.residual_wrench(smp);
+                let mut x0 = vertex_face_from_wrench(&r, &smp.pose, 0.5)
+                    .map(|v| v.to_vec())
+                    .unwrap_or_else(|| vec![0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+                x0[0] = 0.0;
+                x0[1] = 0.0;
+                x0[2] = 0.0;
+                if let Some(j) = held.iter().position(|h| h.face == c.face) {
+                    let lin = &f.blocks()[j].lin;
+                    x0[3..7].copy_from_slice(&lin[3..7]);
+                } else {
+                    // p = 0: the face through the gripper origin's position.
+                    let n = nalgebra::Vector3::new(x0[3], x0[4], x0[5]);
+                    x0[6] = n.dot(&smp.pose.t);
+                }
+                f.add_contact(EcKind::VertexFace, &DVector::from_vec(x0), &pc)
+                    .expect("add");
+                // The true model: a vertex on a face already in contact shares it.
+                if let Some(j) = held.iter().position(|h| h.face == c.face) {
+                    f.tie_faces(j, held.len(), TIE, TIE).expect("tie");
+                    ties.push((j, held.len()));
+                }
+                held.push(c.clone());
+            }
+            snis.reset();
+            since = 0;
+        }
+        if seg.kind == SegmentKind::Transient {
+            i = seg.end + 1;
+            continue;
+        }
+        let f0 = t.fires;
+        let mut segmax: f64 = 0.0;
+        for idx in seg.start..=seg.end {
+            let u = f.update(&sim.samples[idx]).expect("update");
+            let v = snis.push(u.nis, u.n_h);
+            t.tested += 1;
+            if v.fired {
+                t.fires += 1;
+            }
+            let ratio = v.snis / v.boundary;
+            if snis.len() == M && ratio > t.worst_ratio && since >= M {
+                t.worst_ratio = ratio;
+                t.where_worst = format!("seed {seed} {} sample {idx}", seg.formation);
+            }
+            if snis.len() == M {
+                segmax = segmax.max(ratio);
+            }
+            since += 1;
+            if matches!(since, 5 | 10 | 20) || since.is_multiple_of(50) {
+                relinearise(&mut f, &ties);
+            }
+        }
+        if verbose() {
+            println!(
+                "{name} seed {seed} {} [{}..{}]: {} fires, max ratio {:.2}",
+                seg.formation,
+                seg.start,
+                seg.end,
+                t.fires - f0,
+                segmax
+            );
+        }
+        i = seg.end + 1;
+    }
+    assert_eq!(i, sim.samples.len());
+}
+
+fn check(name: &str) -> bool {
+    let mut t = Tally::default();
+    for seed in 0..20 {
+        run(name, seed, &mut t);
+    }
+    println!(
+        "{name}: {} fires in {} samples inside segments (worst SNIS/boundary {:.2} at {}); \
+         {} of {} transitions missed, worst delay {} samples",
+        t.fires, t.tested, t.worst_ratio, t.where_worst, t.missed, t.transitions, t.worst_delay
+    );
+    t.missed == 0 && t.fires == 0
+}
+
+fn main() {
+    let ok = ["cube_in_corner", "contact_loss"].map(check);
+    std::process::exit(if ok.iter().all(|v| *v) { 0 } else { 1 });
+}
