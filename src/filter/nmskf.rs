@@ -15,6 +15,22 @@
 //! `Nᵀ W (w − Σ φ̂_i G_i(x′_i)) = 0` is linear in `x′` (exactly so for v-f, whose base
 //! is linear in its lift); only `φ̂` and `N` are taken at the current estimate.
 //!
+//! **Unilateral contacts** (eqs. 5–7). `φ̂` is the bilateral least-squares solution. A
+//! coordinate that comes out negative activates its sign constraint: the
+//! pseudo-measurement `φ_i(x′) = 0`, with `φ(x′) = (W Ĝ)⁺ W w` and the derivative taken
+//! through the moment arms only (where forces act, not their directions). It moves the
+//! contact points until the centre of pressure lies between them (without it two ECs on
+//! an edge slide together, `v2 → v1`). Its rows come after the tested ones and are not
+//! counted in the NIS: an active inequality is not an equation with Gaussian noise.
+//! The reported decomposition (eq. 30) is the non-negative least-squares one.
+//!
+//! **Friction** (V-A) enters as structured wrench noise: a tangential force of magnitude
+//! `μ φ̂_i` in an unknown direction at each contact, fully correlated between the
+//! contacts of one face (they slide together).
+//!
+//! **Face ties.** Once a model that puts two vertices on one face is selected, the two
+//! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
+//!
 //! **Noise.** Each equation's noise is `D Σ_z Dᵀ` with `D = ∂h/∂z` evaluated at a
 //! *minimal* linearisation point with unit normals (the previous minimal estimate).
 //! Evaluating `D` at the non-minimal estimate would let the estimate and its noise
