@@ -941,14 +941,7 @@ pub fn run(
                 labels[ks] = Label::Cf(new_idx);
                 if let Some(info) = chosen.infos.get(j) {
                     trace[ks].nis = info.nis;
-                    decomposition[ks] = DecompositionRow {
-                        t: samples[ks].t,
-                        segment: new_idx,
-                        phi: info.phi.clone(),
-                        phi_std: info.phi_std.clone(),
-                        residual_force: info.residual[0],
-                        residual_moment: info.residual[1],
-                    };
+                    decomposition[ks] = DecompositionRow::from_update(samples[ks].t, new_idx, info);
                 }
             }
             for l in labels.iter_mut() {
@@ -974,14 +967,11 @@ pub fn run(
         let sv = snis.push(info.nis, info.n_h);
         labels.push(Label::Cf(cf_index(&records)));
         trace.push(t_row(info.nis, Some(sv)));
-        decomposition.push(DecompositionRow {
-            t: s.t,
-            segment: cf_index(&records),
-            phi: info.phi.clone(),
-            phi_std: info.phi_std.clone(),
-            residual_force: info.residual[0],
-            residual_moment: info.residual[1],
-        });
+        decomposition.push(DecompositionRow::from_update(
+            s.t,
+            cf_index(&records),
+            &info,
+        ));
         if sv.fired {
             // Undo the last m updates (III-C).
             let (k0, snap) = ring
@@ -1010,14 +1000,7 @@ pub fn run(
         for &ks in &buf {
             let info = c.nmskf.update(&samples[ks])?;
             trace[ks].nis = info.nis;
-            decomposition[ks] = DecompositionRow {
-                t: samples[ks].t,
-                segment: idx,
-                phi: info.phi.clone(),
-                phi_std: info.phi_std.clone(),
-                residual_force: info.residual[0],
-                residual_moment: info.residual[1],
-            };
+            decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
         }
         eng.select_models(&mut c, det)?;
         for l in labels.iter_mut() {

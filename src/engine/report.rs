@@ -170,6 +170,18 @@ impl DecompositionRow {
             residual_moment: f64::NAN,
         }
     }
+
+    /// The decomposition (eq. 30) of one NMSKF update, in segment `segment`.
+    pub fn from_update(t: f64, segment: usize, info: &crate::filter::nmskf::UpdateInfo) -> Self {
+        DecompositionRow {
+            t,
+            segment,
+            phi: info.phi.clone(),
+            phi_std: info.phi_std.clone(),
+            residual_force: info.residual[0],
+            residual_moment: info.residual[1],
+        }
+    }
 }
 
 /// One row of the consistency trace (what Fig. 4 shows).
