@@ -47,6 +47,16 @@ pub enum FilterError {
         /// Where.
         what: &'static str,
     },
+    /// A face tie between ECs that are not two distinct v-f ECs of the formation.
+    #[error("cannot tie the faces of ECs {i} and {j}: both must be distinct vertex-face contacts among the formation's {n} ECs")]
+    InvalidTie {
+        /// First EC index.
+        i: usize,
+        /// Second EC index.
+        j: usize,
+        /// Number of ECs in the formation.
+        n: usize,
+    },
     /// Sizes do not agree.
     #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
     Dimension {

@@ -202,16 +202,24 @@ struct Scratch {
     phi_std: Vec<f64>,
     /// Solve buffer.
     tmp: Vec<f64>,
-    /// NIS of the pose rows of the last update.
-    nis_pose: f64,
     /// `(kind, offset)` of every block.
     keys: Vec<(EcKind, usize)>,
-    /// Whitened row operators `u` of the dense (wrench and sign) rows.
+    /// Whitened row operators `u` of the dense (wrench and sign) rows, and `Wᵀ u`.
     urows: Vec<Vector6<f64>>,
+    uws: Vec<Vector6<f64>>,
     /// ECs with an active sign constraint.
     neg: Vec<usize>,
     /// Friction groups: (normal, tangent axes, friction wrench per axis).
     friction: Vec<FrictionGroup>,
+}
+
+/// The tested equations of one update (pose rows and the wrench rows outside the span).
+#[derive(Clone, Copy, Debug, Default)]
+struct Tested {
+    nis: f64,
+    nis_pose: f64,
+    n_h: usize,
+    log_lik: f64,
 }
 
 /// Contacts sharing a face normal: their friction forces are correlated.
@@ -431,21 +439,19 @@ impl Nmskf {
         sigma_n: f64,
         sigma_d: f64,
     ) -> Result<(), FilterError> {
-        let (Some(bi), Some(bj)) = (self.blocks.get(i), self.blocks.get(j)) else {
-            return Err(FilterError::Dimension {
-                what: "EC index of a face tie",
-                expected: self.blocks.len(),
-                found: i.max(j),
-            });
+        let vf = |e: usize| {
+            self.blocks
+                .get(e)
+                .is_some_and(|b| b.kind == EcKind::VertexFace)
         };
-        if i == j || bi.kind != EcKind::VertexFace || bj.kind != EcKind::VertexFace {
-            return Err(FilterError::Dimension {
-                what: "face tie (two distinct v-f ECs)",
-                expected: 2,
-                found: usize::from(bi.kind == EcKind::VertexFace)
-                    + usize::from(bj.kind == EcKind::VertexFace && i != j),
+        if i == j || !vf(i) || !vf(j) {
+            return Err(FilterError::InvalidTie {
+                i,
+                j,
+                n: self.blocks.len(),
             });
         }
+        let (bi, bj) = (&self.blocks[i], &self.blocks[j]);
         let (oi, oj) = (bi.offset + 9, bj.offset + 9);
         let n = self.mu.len();
         for r in 0..4 {
@@ -523,19 +529,16 @@ impl Nmskf {
             });
         }
         match self.step(sample)? {
-            None => {
-                self.scratch.nis_pose = 0.0;
-                Ok(self.info(sample, 0.0, 0, 0.0))
-            }
-            Some((nis, m, log_lik)) => {
-                self.log_evidence += log_lik;
-                Ok(self.info(sample, nis, m, log_lik))
+            None => Ok(self.info(sample, &Tested::default())),
+            Some(t) => {
+                self.log_evidence += t.log_lik;
+                Ok(self.info(sample, &t))
             }
         }
     }
 
     /// The measurement update proper; `None` when there is no equation.
-    fn step(&mut self, sample: &Sample) -> Result<Option<(f64, usize, f64)>, FilterError> {
+    fn step(&mut self, sample: &Sample) -> Result<Option<Tested>, FilterError> {
         let Nmskf {
             cfg,
             whiten,
@@ -665,6 +668,10 @@ impl Nmskf {
         // Dense rows `uᵀ W (w − Σ φ̂_i G_i(x′_i))`: u a column of N (wrench equation,
         // value uᵀ W w since Nᵀ W Ĝ = 0) or a row of (W Ĝ)⁺ (sign constraint, value φ̂_i).
         if nd > 0 {
+            // (uᵀ W)ᵀ of every dense row, once per sample.
+            let mut uws = std::mem::take(&mut sc.uws);
+            uws.clear();
+            uws.extend(urows.iter().map(|u| whiten.transpose() * u));
             let mut dgz = Matrix6::zeros();
             for (i, b) in blocks.iter().enumerate() {
                 let model = b.kind.model();
@@ -680,8 +687,7 @@ impl Nmskf {
                     EcKind::VertexFace | EcKind::FaceVertex => 9,
                     EcKind::EdgeEdge => nl,
                 };
-                for (r, u) in urows.iter().enumerate() {
-                    let uw = whiten.transpose() * u; // (uᵀ W)ᵀ
+                for (r, uw) in uws.iter().enumerate() {
                     let base = (k + r) * n + b.offset;
                     let cols = if r < n_w { nl } else { arms };
                     for j in 0..cols {
@@ -694,8 +700,7 @@ impl Nmskf {
                 }
                 dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * ph;
             }
-            for (r, u) in urows.iter().enumerate() {
-                let uw = whiten.transpose() * u;
+            for (r, (u, uw)) in urows.iter().zip(&uws).enumerate() {
                 let dzp = -(dgz.transpose() * uw);
                 // uᵀ W w: for a sign row this is φ̂_i itself.
                 sc.e0[k + r] = u.dot(&ww);
@@ -740,8 +745,7 @@ impl Nmskf {
                     }
                     // X = uᵀW M_i (nd × nl).
                     let mut x = DMatrix::zeros(nd, nl);
-                    for (r, u) in urows.iter().enumerate() {
-                        let uw = whiten.transpose() * u;
+                    for (r, uw) in uws.iter().enumerate() {
                         for j in 0..nl {
                             let mut acc = 0.0;
                             for q in 0..6 {
@@ -823,6 +827,7 @@ impl Nmskf {
                 }
                 sc.friction = groups;
             }
+            sc.uws = uws;
         }
         // Pose noise: A Σ_pose Aᵀ.
         let sp = &cfg.noise.pose;
@@ -917,7 +922,7 @@ impl Nmskf {
             sc.tmp[r] = v / sc.s[r + r * m];
         }
         let nis: f64 = sc.tmp[..tested].iter().map(|v| v * v).sum();
-        sc.nis_pose = sc.tmp[..k].iter().map(|v| v * v).sum();
+        let nis_pose = sc.tmp[..k].iter().map(|v| v * v).sum();
         // V = P Hᵀ L⁻ᵀ, in place, column by column.
         for r in 0..m {
             let (done, rest) = sc.ph.split_at_mut(r * n);
@@ -1038,11 +1043,16 @@ impl Nmskf {
         sc.urows = urows;
         sc.neg = neg;
         let log_lik = -0.5 * (nis + log_det_s + tested as f64 * (2.0 * std::f64::consts::PI).ln());
-        Ok(Some((nis, n_h, log_lik)))
+        Ok(Some(Tested {
+            nis,
+            nis_pose,
+            n_h,
+            log_lik,
+        }))
     }
 
     /// Free-space consistency or the wrench decomposition after an update.
-    fn info(&self, sample: &Sample, nis: f64, n_h: usize, log_lik: f64) -> UpdateInfo {
+    fn info(&self, sample: &Sample, t: &Tested) -> UpdateInfo {
         let ww = self.whiten * sample.wrench;
         if self.blocks.is_empty() {
             let nis = ww.norm_squared();
@@ -1066,10 +1076,10 @@ impl Nmskf {
         let (phi, phi_std) = self.fit(sample, &ww);
         let res = sample.wrench - self.reconstruct(sample, &phi);
         UpdateInfo {
-            nis,
-            n_h,
-            nis_pose: self.scratch.nis_pose,
-            log_likelihood: log_lik,
+            nis: t.nis,
+            n_h: t.n_h,
+            nis_pose: t.nis_pose,
+            log_likelihood: t.log_lik,
             phi,
             phi_std,
             residual: [res.fixed_rows::<3>(0).norm(), res.fixed_rows::<3>(3).norm()],
