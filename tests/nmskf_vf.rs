@@ -9,7 +9,7 @@ use polyfeat::filter::consistency::Snis;
 use polyfeat::filter::iekf::{
     project, unlift, CfLift, Information, Normalisation, ProjectionConfig,
 };
-use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::geometry::{exp_so3, Pose, Sample};
 use polyfeat::model::init::vertex_face_from_wrench;
@@ -108,7 +108,7 @@ fn run(samples: &[Sample], noise: NoiseModel) -> Run {
             fired += 1;
         }
         // Re-linearise the noise Jacobians at the minimal estimate now and then.
-        if k % 50 == 49 {
+        if relinearise_due(k + 1) {
             let post = f.posterior();
             let inf = Information::from_posterior(&post).unwrap();
             let xi = unlift(&post.kinds, &post.mu, &post.lin);

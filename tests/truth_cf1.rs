@@ -13,7 +13,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use polyfeat::filter::iekf::{
     project, unlift, CfLift, Information, Normalisation, ProjectionConfig,
 };
-use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use polyfeat::filter::plain::PlainIekf;
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::geometry::Sample;
@@ -68,10 +68,11 @@ fn cf1(s: &Scenario, seed: u64) -> Cf1 {
 }
 
 /// Samples after which the noise Jacobians are re-linearised at the IEKF projection:
-/// early (the prior mean from the first wrench is the closest point of the line of
-/// action, ~0.2 m from the vertex) and then every 50 samples (as in tests/nmskf_vf.rs).
+/// the library's schedule ([`relinearise_due`]), often while the estimate still moves
+/// (the prior mean from the first wrench is the closest point of the line of action,
+/// ~0.2 m from the vertex), then every 50 samples.
 fn relinearise_now(k: usize) -> bool {
-    matches!(k, 4 | 9 | 19) || k % 50 == 49
+    relinearise_due(k + 1)
 }
 
 struct Estimate {

@@ -20,7 +20,7 @@
 
 use nalgebra::{DVector, Vector3};
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
-use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
@@ -89,7 +89,7 @@ fn relinearise(f: &mut Nmskf) {
 }
 
 fn relinearise_now(k: usize) -> bool {
-    matches!(k, 4 | 9 | 19) || k % 50 == 49
+    relinearise_due(k + 1)
 }
 
 #[test]

@@ -24,9 +24,20 @@
 //! counted in the NIS: an active inequality is not an equation with Gaussian noise.
 //! The reported decomposition (eq. 30) is the non-negative least-squares one.
 //!
-//! **Friction** (V-A) enters as structured wrench noise: a tangential force of magnitude
-//! `μ φ̂_i` in an unknown direction at each contact, fully correlated between the
-//! contacts of one face (they slide together).
+//! **Friction** (V-A: ≈ 5 N at 28 N) is Coulomb friction opposing the sliding of the
+//! contact point. Where the object's material point at a contact has measurably moved
+//! along the contact plane over the last `friction_window` seconds (three standard
+//! deviations of the pose noise, including what the contact point's own uncertainty
+//! moves it by under the measured rotation), its sliding direction `ŝ_i` is known and
+//! the contact's wrench base column becomes `G_i − μ [Rᵀŝ_i; c_i × Rᵀŝ_i]` (the force
+//! `φ_i (n − μ ŝ_i)` at the contact point `c_i`): friction is then *explained* and the
+//! decomposition (eq. 30) reconstructs it, leaving only the magnitude error
+//! (`friction_magnitude_std`) and the direction error as noise. A contact standing still
+//! or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in either tangent
+//! direction. The noise is fully correlated between the contacts of one face (they
+//! slide together). The friction column depends on the linearisation point only, so
+//! the equations stay linear in `x′`; the number of wrench coordinates, hence the
+//! `6 − r` tested rows that reveal a gain, is unchanged.
 //!
 //! **Face ties.** Once a model that puts two vertices on one face is selected, the two
 //! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
@@ -49,9 +60,9 @@
 //! equations. `P` is updated on one triangle and mirrored, so it stays exactly symmetric.
 
 use super::{cubature, FilterError, NoiseModel, PriorConfig};
-use crate::geometry::Sample;
+use crate::geometry::{Pose, Sample};
 use crate::model::EcKind;
-use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector3, Vector6};
 
 /// Settings of the NMSKF.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,10 +89,26 @@ pub struct NmskfConfig {
     pub phi_std: f64,
     /// Add the second-order noise of the linearisation in φ (see `update`).
     pub second_order: bool,
-    /// Coulomb friction coefficient used as noise: at each contact a tangential
-    /// force of standard deviation `friction · |φ̂_i|` per tangent direction acts at
-    /// the contact point (V-A: ≈ 5 N at 28 N). Zero disables it.
+    /// Coulomb friction coefficient `μ` (V-A: ≈ 5 N at 28 N): a tangential force of
+    /// magnitude `μ φ_i` at each contact point, opposing its sliding when the sliding
+    /// direction is known (see `friction_window`), else of unknown direction (noise).
+    /// Zero disables it.
     pub friction: f64,
+    /// Process active sign constraints (eqs. 5–7) as pseudo-measurements (see
+    /// `update`); `false` leaves them out (the decomposition is still clipped).
+    pub sign_rows: bool,
+    /// Friction with a known sliding direction: when the contact point of an EC has
+    /// moved along its face by more than three standard deviations of the pose noise
+    /// within the last `friction_window` seconds, its friction is modelled as
+    /// `−friction · φ_i · ŝ_i` (Coulomb, opposing the sliding direction `ŝ_i`) in the
+    /// wrench base, with a relative magnitude uncertainty `friction_magnitude_std`;
+    /// otherwise (standing still, reversing) as noise in an unknown tangent direction.
+    /// `0` disables the history (always an unknown direction).
+    pub friction_window: f64,
+    /// Relative standard deviation of the friction magnitude along a known sliding
+    /// direction (the coefficient is not known exactly and friction saturates with
+    /// speed).
+    pub friction_magnitude_std: f64,
 }
 
 impl NmskfConfig {
@@ -95,6 +122,9 @@ impl NmskfConfig {
             phi_std: f64::INFINITY,
             second_order: false,
             friction: 0.0,
+            sign_rows: true,
+            friction_window: 0.5,
+            friction_magnitude_std: 0.5,
         }
     }
 }
@@ -176,7 +206,24 @@ pub struct Nmskf {
     /// Pairs of ECs whose faces are tied (see [`Nmskf::tie_faces`]).
     ties: Vec<(usize, usize)>,
     log_evidence: f64,
+    /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
+    /// contact points for the friction model.
+    history: std::collections::VecDeque<(f64, Pose)>,
     scratch: Scratch,
+}
+
+/// How many past poses are kept for the sliding directions.
+const HISTORY: usize = 8;
+
+/// The sliding state of one EC's contact point for the friction model.
+#[derive(Clone, Copy, Debug, Default)]
+struct Slide {
+    /// Mean friction wrench per unit normal force, `−μ [Rᵀŝ; c × Rᵀŝ]` in `{g}` (zero
+    /// when the direction is unknown); the base column is `G_i + col`.
+    col: Vector6<f64>,
+    /// Unit sliding direction `Rᵀŝ` in `{g}` and the relative standard deviation of its
+    /// perpendicular error, when known.
+    dir: Option<(Vector3<f64>, f64)>,
 }
 
 /// Per-sample work buffers of [`Nmskf::update`], kept between calls so that an update
@@ -193,6 +240,8 @@ struct Scratch {
     a: Vec<f64>,
     /// Equation noise `R_eff`, then the innovation covariance `S` (column-major `m × m`).
     s: Vec<f64>,
+    /// The lift of the linearisation point, `g(x̂)`.
+    mlin: Vec<f64>,
     /// `P Hᵀ`, then `P Hᵀ L_S⁻ᵀ` (column-major `n × m`).
     ph: Vec<f64>,
     /// Model Jacobian buffer.
@@ -203,7 +252,9 @@ struct Scratch {
     /// Solve buffer.
     tmp: Vec<f64>,
     /// `(kind, offset)` of every block.
-    keys: Vec<(EcKind, usize)>,
+    keys: Vec<Key>,
+    /// Sliding state per block.
+    slides: Vec<Slide>,
     /// Whitened row operators `u` of the dense (wrench and sign) rows, and `Wᵀ u`.
     urows: Vec<Vector6<f64>>,
     uws: Vec<Vector6<f64>>,
@@ -229,8 +280,21 @@ type FrictionGroup = (
     [Vector6<f64>; 2],
 );
 
+/// One wrench-base column: the EC kind, its block offset and the mean friction
+/// column added to `G_i` (see [`Slide`]).
+type Key = (EcKind, usize, Vector6<f64>);
+
 /// Up to this many ECs the wrench base is decomposed with a fixed-size (stack) SVD.
 const MAX_FIXED: usize = 6;
+
+/// When to re-project and re-linearise ([`Nmskf::set_linearisation`]), given the number
+/// of updates since the EC set changed: after 5, 10 and 15 updates, every 10 up to 100,
+/// then every 50.
+pub fn relinearise_due(updates: usize) -> bool {
+    matches!(updates, 5 | 10 | 15)
+        || (updates <= 100 && updates.is_multiple_of(10))
+        || (updates > 0 && updates.is_multiple_of(50))
+}
 
 /// The paper's prior covariance (V-A) for a new EC's primitive parameters.
 pub fn default_prior_cov(kind: EcKind, prior: &PriorConfig) -> DMatrix<f64> {
@@ -293,6 +357,7 @@ impl Nmskf {
             prior_p: DMatrix::zeros(0, 0),
             ties: Vec::new(),
             log_evidence: 0.0,
+            history: std::collections::VecDeque::with_capacity(HISTORY),
             scratch: Scratch::default(),
         })
     }
@@ -494,7 +559,11 @@ impl Nmskf {
     }
 
     /// Set the minimal linearisation point of EC `i` (typically the latest IEKF
-    /// estimate, with a unit normal).
+    /// estimate, with a unit normal). The pose-noise Jacobians, the wrench equations
+    /// (their `Ĝ`, `φ̂` and tested directions) and the sliding directions are evaluated
+    /// there, so keep it current: re-project often while a new EC's estimate still
+    /// moves (every 10 samples over its first 100 samples works on the built-in
+    /// scenarios), then now and then.
     pub fn set_linearisation(&mut self, i: usize, x: &[f64]) {
         if let Some(b) = self.blocks.get_mut(i) {
             if b.lin.len() == x.len() && x.iter().all(|v| v.is_finite()) {
@@ -528,12 +597,75 @@ impl Nmskf {
                 what: "input sample",
             });
         }
-        match self.step(sample)? {
+        let mut slides = std::mem::take(&mut self.scratch.slides);
+        self.slides_into(sample, &mut slides);
+        self.scratch.slides = slides;
+        let stepped = self.step(sample);
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back((sample.t, sample.pose));
+        match stepped? {
             None => Ok(self.info(sample, &Tested::default())),
             Some(t) => {
                 self.log_evidence += t.log_lik;
                 Ok(self.info(sample, &t))
             }
+        }
+    }
+
+    /// The sliding state of every EC's contact point at `sample`, from the poses of
+    /// the last `friction_window` seconds: the displacement of the object's material
+    /// point at the contact, projected on the contact plane, once it exceeds three
+    /// standard deviations of the pose noise (`2 (σ_t² + σ_θ² |c|²)` per axis).
+    fn slides_into(&self, sample: &Sample, out: &mut Vec<Slide>) {
+        out.clear();
+        let mu_f = self.cfg.friction;
+        let sp = &self.cfg.noise.pose;
+        let st2 = (sp[(0, 0)] + sp[(1, 1)] + sp[(2, 2)]) / 3.0;
+        let sr2 = (sp[(3, 3)] + sp[(4, 4)] + sp[(5, 5)]) / 3.0;
+        for b in &self.blocks {
+            let mut sl = Slide::default();
+            if mu_f > 0.0 && self.cfg.friction_window > 0.0 {
+                let model = b.kind.model();
+                let g = model.wrench_base(&b.lin, &sample.pose);
+                let u = Vector3::new(g[0], g[1], g[2]);
+                if u.norm() > 1e-12 {
+                    let nw = sample.pose.r * u.normalize();
+                    let cw = model.contact_point_world(&b.lin, &sample.pose);
+                    let cg = sample.pose.inverse_transform(&cw);
+                    // Uncertainty of the contact point itself (the moment arms of the
+                    // lift: `n ⊗ point` with a unit normal): it moves the material
+                    // point by `(R − R_h) δc` over the window.
+                    let nl = model.n_lift().min(9);
+                    let var_c = (0..nl)
+                        .map(|j| self.p[(b.offset + j, b.offset + j)])
+                        .sum::<f64>()
+                        / 3.0;
+                    for (th, ph) in self.history.iter().rev() {
+                        let dt = sample.t - th;
+                        if dt.is_nan() || dt <= 0.0 {
+                            continue;
+                        }
+                        if dt > self.cfg.friction_window {
+                            break;
+                        }
+                        let dr = (sample.pose.r - ph.r).norm_squared();
+                        let sd = (2.0 * (st2 + sr2 * cg.norm_squared()) + dr * var_c).sqrt();
+                        let d = cw - ph.transform(&cg);
+                        let dtan = d - nw * nw.dot(&d);
+                        let len = dtan.norm();
+                        if len >= 3.0 * sd && len.is_finite() {
+                            let s_g = sample.pose.r.transpose() * (dtan / len);
+                            let m = cg.cross(&s_g);
+                            sl.col = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]) * -mu_f;
+                            sl.dir = Some((s_g, sd / len));
+                            break;
+                        }
+                    }
+                }
+            }
+            out.push(sl);
         }
     }
 
@@ -563,13 +695,35 @@ impl Nmskf {
         let mut phi_std = std::mem::take(&mut sc.phi_std);
         let mut keys = std::mem::take(&mut sc.keys);
         keys.clear();
-        keys.extend(blocks.iter().map(|b| (b.kind, b.offset)));
+        keys.extend(
+            blocks
+                .iter()
+                .zip(&sc.slides)
+                .map(|(b, sl)| (b.kind, b.offset, sl.col)),
+        );
+        // The wrench equations are linearised at the lift `g(x̂)` of the minimal
+        // linearisation point, on the manifold of lifts: there `Ĝ` is a physical wrench
+        // base and `φ̂` a physical decomposition. (At the lifted mean `µ′` itself, off
+        // that manifold wherever the data leave directions unobserved — the in-face
+        // position of a vertex, the tilt of a wall about its edge on the floor — the
+        // split of the load between the contacts is arbitrary, and the equations
+        // linearised there feed the state with wrong information: with the true model,
+        // SNIS fired on 25 % of the f-f + v-f samples.)
+        let mut mlin = std::mem::take(&mut sc.mlin);
+        mlin.resize(n, 0.0);
+        for b in blocks.iter() {
+            let model = b.kind.model();
+            model.lift(&b.lin, &mut mlin[b.offset..b.offset + model.n_lift()]);
+        }
+        let mlin_v = DVector::from_column_slice(&mlin);
+        sc.mlin = mlin;
+        let mlin = &mlin_v;
         // Bilateral least squares (no sign constraint): the linearisation point of the
         // wrench equations.
         let rank = decompose_ls(
             whiten,
             &keys,
-            mu,
+            mlin,
             sample,
             &ww,
             cfg.rank_tol,
@@ -612,13 +766,13 @@ impl Nmskf {
         }
         let mut neg = std::mem::take(&mut sc.neg);
         neg.clear();
-        if !marginal {
+        if !marginal && cfg.sign_rows {
             neg.extend((0..k).filter(|&i| phi[i] < 0.0 && phi_std[i] < 1e5));
         }
         if !neg.is_empty() {
             let mut gw = DMatrix::zeros(6, k);
             for (i, key) in keys.iter().enumerate() {
-                gw.set_column(i, &(*whiten * base_column(key, mu, sample)));
+                gw.set_column(i, &(*whiten * base_column(key, mlin, sample)));
             }
             match gw.pseudo_inverse(1e-12) {
                 Ok(pinv) => {
@@ -678,7 +832,7 @@ impl Nmskf {
                 let nl = model.n_lift();
                 sc.jac.clear();
                 sc.jac.resize(6 * nl, 0.0);
-                let xl = &mu.as_slice()[b.offset..b.offset + nl];
+                let xl = &mlin.as_slice()[b.offset..b.offset + nl];
                 model.wrench_base_from_lift_jac(xl, &sample.pose, &mut sc.jac);
                 let ph = phi[i];
                 // A sign row moves where the forces act (the moment arms, `N = n pᵀ`),
@@ -703,7 +857,14 @@ impl Nmskf {
             for (r, (u, uw)) in urows.iter().zip(&uws).enumerate() {
                 let dzp = -(dgz.transpose() * uw);
                 // uᵀ W w: for a sign row this is φ̂_i itself.
-                sc.e0[k + r] = u.dot(&ww);
+                // Linearised at g(x̂), evaluated at µ′: e(µ′) = e(g(x̂)) + H (µ′ − g(x̂)).
+                let row = &sc.h[(k + r) * n..(k + r + 1) * n];
+                sc.e0[k + r] = u.dot(&ww)
+                    + row
+                        .iter()
+                        .zip(mu.iter().zip(mlin.iter()))
+                        .map(|(h, (a, b))| h * (a - b))
+                        .sum::<f64>();
                 sc.span.push((0, n));
                 for q in 0..6 {
                     sc.a[(k + r) * 6 + q] = dzp[q];
@@ -716,8 +877,8 @@ impl Nmskf {
             // The marginalised wrench coordinates: σ_φ² (W Ĝ)(W Ĝ)ᵀ.
             if marginal {
                 let var = cfg.phi_std * cfg.phi_std;
-                for b in blocks.iter() {
-                    let g = *whiten * base_column(&(b.kind, b.offset), mu, sample);
+                for key in keys.iter() {
+                    let g = *whiten * base_column(key, mu, sample);
                     for r2 in 0..6 {
                         for r1 in 0..6 {
                             sc.s[(k + r1) + (k + r2) * m] += var * g[r1] * g[r2];
@@ -809,9 +970,21 @@ impl Nmskf {
                         }
                     };
                     let (_, ts, cols) = &mut groups[gi];
-                    for (t, col) in ts.iter().zip(cols.iter_mut()) {
+                    // A known sliding direction: the magnitude along it and the
+                    // direction error across it; else both tangent axes alike.
+                    let (axes, sigs) = match sc.slides.get(i).and_then(|sl| sl.dir) {
+                        Some((sdir, rel)) => {
+                            let full = sig * std::f64::consts::SQRT_2;
+                            (
+                                [sdir, u.cross(&sdir)],
+                                [full * cfg.friction_magnitude_std, full * rel.min(1.0)],
+                            )
+                        }
+                        None => (*ts, [sig, sig]),
+                    };
+                    for ((t, col), sg) in axes.iter().zip(cols.iter_mut()).zip(sigs) {
                         let mm = c.cross(t);
-                        *col += Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]) * sig;
+                        *col += Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]) * sg;
                     }
                 }
                 for (_, _, cols) in groups.iter() {
@@ -1073,8 +1246,8 @@ impl Nmskf {
                 ],
             };
         }
-        let (phi, phi_std) = self.fit(sample, &ww);
-        let res = sample.wrench - self.reconstruct(sample, &phi);
+        let (phi, phi_std) = self.fit(sample, &ww, &self.scratch.slides);
+        let res = sample.wrench - self.reconstruct(sample, &phi, &self.scratch.slides);
         UpdateInfo {
             nis: t.nis,
             n_h: t.n_h,
@@ -1087,13 +1260,25 @@ impl Nmskf {
     }
 
     /// `φ̂` and its standard deviations at the current estimate.
-    fn fit(&self, sample: &Sample, ww: &Vector6<f64>) -> (Vec<f64>, Vec<f64>) {
+    fn fit(&self, sample: &Sample, ww: &Vector6<f64>, slides: &[Slide]) -> (Vec<f64>, Vec<f64>) {
         let k = self.blocks.len();
         let (mut phi, mut std) = (Vec::with_capacity(k), Vec::with_capacity(k));
         let mut null = Matrix6::zeros();
+        let keys: Vec<Key> = self
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                (
+                    b.kind,
+                    b.offset,
+                    slides.get(i).map_or(Vector6::zeros(), |s| s.col),
+                )
+            })
+            .collect();
         match decompose(
             &self.whiten,
-            &self.blocks,
+            &keys,
             &self.mu,
             sample,
             ww,
@@ -1109,12 +1294,13 @@ impl Nmskf {
     }
 
     /// `Ĝ φ` at the current estimate.
-    fn reconstruct(&self, sample: &Sample, phi: &[f64]) -> Vector6<f64> {
+    fn reconstruct(&self, sample: &Sample, phi: &[f64], slides: &[Slide]) -> Vector6<f64> {
         let mut rec = Vector6::zeros();
-        for (b, ph) in self.blocks.iter().zip(phi) {
+        for (i, (b, ph)) in self.blocks.iter().zip(phi).enumerate() {
             let m = b.kind.model();
             let xl = &self.mu.as_slice()[b.offset..b.offset + m.n_lift()];
-            rec += m.wrench_base_from_lift(xl, &sample.pose) * *ph;
+            let fc = slides.get(i).map_or(Vector6::zeros(), |s| s.col);
+            rec += (m.wrench_base_from_lift(xl, &sample.pose) + fc) * *ph;
         }
         rec
     }
@@ -1155,8 +1341,10 @@ impl Nmskf {
             return sample.wrench;
         }
         let ww = self.whiten * sample.wrench;
-        let (phi, _) = self.fit(sample, &ww);
-        sample.wrench - self.reconstruct(sample, &phi)
+        let mut slides = Vec::new();
+        self.slides_into(sample, &mut slides);
+        let (phi, _) = self.fit(sample, &ww, &slides);
+        sample.wrench - self.reconstruct(sample, &phi, &slides)
     }
 }
 
@@ -1171,7 +1359,7 @@ impl Nmskf {
 #[allow(clippy::too_many_arguments)]
 fn decompose(
     whiten: &Matrix6<f64>,
-    blocks: &[Block],
+    all: &[Key],
     mu: &DVector<f64>,
     sample: &Sample,
     ww: &Vector6<f64>,
@@ -1181,20 +1369,7 @@ fn decompose(
     std: &mut Vec<f64>,
     null: &mut Matrix6<f64>,
 ) -> Option<usize> {
-    // The (kind, offset) list on the stack: this runs for every sample.
-    const STACK: usize = 16;
-    let k = blocks.len();
-    let mut stack = [(EcKind::VertexFace, 0usize); STACK];
-    let heap: Vec<(EcKind, usize)>;
-    let all: &[(EcKind, usize)] = if k <= STACK {
-        for (slot, b) in stack.iter_mut().zip(blocks) {
-            *slot = (b.kind, b.offset);
-        }
-        &stack[..k]
-    } else {
-        heap = blocks.iter().map(|b| (b.kind, b.offset)).collect();
-        &heap
-    };
+    let k = all.len();
     let rank = decompose_ls(whiten, all, mu, sample, ww, rank_tol, ridge, phi, std, null)?;
     if ridge > 0.0 || phi.iter().all(|v| *v >= 0.0) {
         return Some(rank);
@@ -1213,7 +1388,7 @@ fn decompose(
             break;
         }
         active.remove(imin);
-        let sub: Vec<(EcKind, usize)> = active.iter().map(|&i| all[i]).collect();
+        let sub: Vec<Key> = active.iter().map(|&i| all[i]).collect();
         r = decompose_ls(
             whiten, &sub, mu, sample, ww, rank_tol, 0.0, &mut sp, &mut ss, null,
         )?;
@@ -1231,10 +1406,10 @@ fn decompose(
 }
 
 /// The wrench base `G` (eq. 9) of every block at the lifted estimate, column by column.
-fn base_column(b: &(EcKind, usize), mu: &DVector<f64>, sample: &Sample) -> Vector6<f64> {
+fn base_column(b: &Key, mu: &DVector<f64>, sample: &Sample) -> Vector6<f64> {
     let m = b.0.model();
     let xl = &mu.as_slice()[b.1..b.1 + m.n_lift()];
-    m.wrench_base_from_lift(xl, &sample.pose)
+    m.wrench_base_from_lift(xl, &sample.pose) + b.2
 }
 
 /// Least-squares wrench coordinates `φ̂ = (W Ĝ)⁺ W w` (minimum norm), their standard
@@ -1248,7 +1423,7 @@ fn base_column(b: &(EcKind, usize), mu: &DVector<f64>, sample: &Sample) -> Vecto
 #[allow(clippy::too_many_arguments)]
 fn decompose_ls(
     whiten: &Matrix6<f64>,
-    blocks: &[(EcKind, usize)],
+    blocks: &[Key],
     mu: &DVector<f64>,
     sample: &Sample,
     ww: &Vector6<f64>,
