@@ -12,12 +12,18 @@
 //! friction as structured noise, estimates frozen during the transient after a
 //! transition, a new EC started from the V-A prior (vertex 0 ± l; a known face from
 //! its current estimate, a new face from the direction of the unexplained force),
-//! the noise Jacobians re-linearised at the projection onto the primitive model.
+//! re-linearised on the library's schedule (`relinearise_due`) at the projection onto
+//! the true model: the v-f ECs, the faces of vertices on one face tied, and a face
+//! touched after the first one perpendicular to it (the paper's H1 for CF4 and CF5).
+//!
+//! It also prints, per formation, the RMS of the force residual `w − Ĝ φ̂` (eq. 30)
+//! beside the RMS of the simulator's true friction force (the paper's Fig. 7 argument:
+//! the reconstruction must leave less than the friction it models).
 
 use nalgebra::DVector;
 use polyfeat::filter::consistency::Snis;
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
-use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
@@ -50,9 +56,35 @@ impl Constraints for Equal {
     }
 }
 
+/// `n_a · n_b = 0` between blocks `a` and `b`: a newly touched face perpendicular to
+/// the first face (the library's `wall` assumption, part of the paper's H1 for CF4 and
+/// CF5). Without it the tilt of the wall about its edge on the floor is observed by
+/// neither the poses (the object slides flat on the floor) nor the wrench (the floor
+/// takes the vertical load): the true primitive model leaves it to the prior.
+struct Perp(Vec<(usize, usize)>);
+
+impl Constraints for Perp {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for (r, &(a, b)) in self.0.iter().enumerate() {
+            let (oa, ob) = (7 * a + 3, 7 * b + 3);
+            res[r] = (0..3).map(|q| x[oa + q] * x[ob + q]).sum();
+            for q in 0..3 {
+                jac[r * n + oa + q] = x[ob + q];
+                jac[r * n + ob + q] = x[oa + q];
+            }
+        }
+    }
+}
+
 /// Re-linearise the noise Jacobians at the IEKF projection onto the true model: the
-/// primitive v-f ECs with the tied faces equal (eqs. 19–22).
-fn relinearise(f: &mut Nmskf, ties: &[(usize, usize)]) {
+/// primitive v-f ECs with the tied faces equal and a new face perpendicular to the first
+/// (eqs. 19–22).
+fn relinearise(f: &mut Nmskf, ties: &[(usize, usize)], perp: &[(usize, usize)]) {
     if f.n_contacts() == 0 {
         return;
     }
@@ -68,7 +100,14 @@ fn relinearise(f: &mut Nmskf, ties: &[(usize, usize)]) {
             .collect(),
     );
     let start = post.lin.clone();
-    let cons: Vec<&dyn Constraints> = if ties.is_empty() { vec![] } else { vec![&eq] };
+    let pp = Perp(perp.to_vec());
+    let mut cons: Vec<&dyn Constraints> = Vec::new();
+    if !ties.is_empty() {
+        cons.push(&eq);
+    }
+    if !perp.is_empty() {
+        cons.push(&pp);
+    }
     if let Ok(p) = project(
         &info,
         &lift,
@@ -94,6 +133,8 @@ struct Tally {
     worst_delay: usize,
     worst_ratio: f64,
     where_worst: String,
+    /// Per formation: Σ‖force residual‖², Σ‖true friction‖², samples (eq. 30, Fig. 7).
+    rms: std::collections::BTreeMap<String, (f64, f64, usize)>,
 }
 
 fn run(name: &str, seed: u64, t: &mut Tally) {
@@ -195,6 +236,14 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
         for idx in seg.start..=seg.end {
             let u = f.update(&sim.samples[idx]).expect("update");
             let v = snis.push(u.nis, u.n_h);
+            let fr: nalgebra::Vector3<f64> = sim.truth.friction_forces[idx]
+                .iter()
+                .map(|f| nalgebra::Vector3::new(f[0], f[1], f[2]))
+                .sum();
+            let e = t.rms.entry(seg.formation.clone()).or_default();
+            e.0 += u.residual[0] * u.residual[0];
+            e.1 += fr.norm_squared();
+            e.2 += 1;
             t.tested += 1;
             if v.fired {
                 t.fires += 1;
@@ -208,8 +257,17 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
                 segmax = segmax.max(ratio);
             }
             since += 1;
-            if matches!(since, 5 | 10 | 20) || since.is_multiple_of(50) {
-                relinearise(&mut f, &ties);
+            if relinearise_due(since) {
+                // A face first touched after the first one is a wall on it.
+                let first = held.first().map(|h| &h.face);
+                let perp: Vec<(usize, usize)> = (0..held.len())
+                    .filter(|&b| {
+                        Some(&held[b].face) != first
+                            && !held[..b].iter().any(|g| g.face == held[b].face)
+                    })
+                    .map(|b| (0, b))
+                    .collect();
+                relinearise(&mut f, &ties, &perp);
             }
         }
         if verbose() {
@@ -237,6 +295,13 @@ fn check(name: &str) -> bool {
          {} of {} transitions missed, worst delay {} samples",
         t.fires, t.tested, t.worst_ratio, t.where_worst, t.missed, t.transitions, t.worst_delay
     );
+    for (k, (res2, fr2, n)) in &t.rms {
+        println!(
+            "  {name} {k}: force residual RMS {:.2} N, friction RMS {:.2} N",
+            (res2 / *n as f64).sqrt(),
+            (fr2 / *n as f64).sqrt()
+        );
+    }
     t.missed == 0 && t.fires == 0
 }
 

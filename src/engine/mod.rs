@@ -29,7 +29,7 @@ use crate::filter::consistency::{Snis, TransientDetector};
 use crate::filter::iekf::{
     project, unlift, CfLift, Information, Normalisation, Projection, ProjectionConfig,
 };
-use crate::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use crate::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
 use crate::library::{HypRef, TemplateId, TransitionId, TransitionKind};
@@ -69,7 +69,9 @@ pub struct EngineConfig {
     pub reevaluate_every: usize,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
-    /// Coulomb friction coefficient modelled as wrench noise at each contact.
+    /// Coulomb friction coefficient `μ` at each contact: friction opposing the sliding
+    /// of a contact point in the wrench base, or noise while the direction is unknown
+    /// (see [`NmskfConfig::friction`]).
     pub friction: f64,
     /// Second-order noise of the NMSKF's linearisation in φ (off by default: on the
     /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
@@ -663,6 +665,39 @@ impl<'a> Engine<'a> {
         Ok(())
     }
 
+    /// Re-project the selected model (no comparison) and re-linearise the NMSKF at its
+    /// estimate: the cheap half of a re-selection, run often while a new CF's
+    /// estimates still move ([`relinearise_due`]).
+    fn refresh(&self, cf: &mut Cf) -> Result<(), FilterError> {
+        if cf.nmskf.n_contacts() == 0 || !cf.decided {
+            return Ok(());
+        }
+        let post = cf.nmskf.posterior();
+        let info = Information::from_posterior(&post)?;
+        let base = self.base_instances(cf);
+        let mut merges = cf.base_merges.clone();
+        let mut created = cf.base_created.clone();
+        for i in &base {
+            merges.extend(i.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+            created.extend(creates_of(i));
+        }
+        let mut extra: Vec<Instance> = Vec::new();
+        for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
+            .into_iter()
+            .flatten()
+        {
+            if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
+                extra.push(inst);
+            }
+        }
+        let cons: Vec<&Instance> = base.iter().chain(extra.iter()).collect();
+        if let Ok(p) = self.evaluate(cf, &info, &cons) {
+            self.relinearise(cf, &p);
+            cf.last = Some(p);
+        }
+        Ok(())
+    }
+
     fn relinearise(&self, cf: &mut Cf, p: &Projection) {
         let kinds = kinds_of(self.lib, cf.template);
         let mut o = 0;
@@ -877,6 +912,8 @@ pub fn run(
     let mut ring: VecDeque<(usize, Cf)> = VecDeque::with_capacity(m + 1);
     let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
     let mut since_eval = 0usize;
+    // Tracking updates since the current contact set began.
+    let mut age = 0usize;
     let cf_index = |records: &Vec<CfRecord>| records.len();
 
     for (k, s) in samples.iter().enumerate() {
@@ -952,6 +989,8 @@ pub fn run(
             cf = chosen.cf;
             if same {
                 cf.evidence = old.evidence.clone();
+            } else {
+                age = buf.len();
             }
             snis.reset();
             ring.clear();
@@ -987,6 +1026,12 @@ pub fn run(
             continue;
         }
         since_eval += 1;
+        age += 1;
+        // Re-linearise at the selected model's projection often while the new contacts'
+        // estimates still move; re-select every `reevaluate_every` samples.
+        if age <= 100 && relinearise_due(age) && since_eval < cfg.reevaluate_every {
+            eng.refresh(&mut cf)?;
+        }
         if cf.nmskf.n_contacts() > 0 && since_eval >= cfg.reevaluate_every {
             since_eval = 0;
             eng.select_models(&mut cf, k)?;
