@@ -129,6 +129,7 @@ struct Tally {
     fires: usize,
     tested: usize,
     missed: usize,
+    missed_from_start: usize,
     transitions: usize,
     worst_delay: usize,
     worst_ratio: f64,
@@ -153,25 +154,36 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
     let mut since = 0usize;
     for (si, seg) in segs.iter().enumerate() {
         if seg.contacts != held {
-            // A transition at seg.start: the old model must fire within M samples.
+            // A transition at seg.start: the old model must fire within M samples of
+            // the end of its transient (III-D: no test while the transient lasts, the
+            // estimates are frozen), and, more strictly, of its start.
             if si > 0 {
                 t.transitions += 1;
-                let mut g = f.clone();
-                let mut sn = snis.clone();
-                let mut delay = None;
-                for (d, smp) in sim.samples[seg.start..].iter().take(M).enumerate() {
-                    let u = g.update(smp).expect("update");
-                    if sn.push(u.nis, u.n_h).fired {
-                        delay = Some(d);
-                        break;
+                let after = segs[si..]
+                    .iter()
+                    .find(|g| g.kind != SegmentKind::Transient)
+                    .map(|g| g.start)
+                    .unwrap_or(seg.start);
+                let detect = |from: usize| {
+                    let mut g = f.clone();
+                    let mut sn = snis.clone();
+                    for (d, smp) in sim.samples[from..].iter().take(M).enumerate() {
+                        let u = g.update(smp).expect("update");
+                        if sn.push(u.nis, u.n_h).fired {
+                            return Some(d);
+                        }
                     }
-                }
-                match delay {
+                    None
+                };
+                match detect(after) {
                     Some(d) => t.worst_delay = t.worst_delay.max(d),
                     None => {
                         t.missed += 1;
-                        println!("{name} seed {seed}: transition at {} missed", seg.start);
+                        println!("{name} seed {seed}: transition at {after} missed");
                     }
+                }
+                if detect(seg.start).is_none() {
+                    t.missed_from_start += 1;
                 }
             }
             // Change the model: losses first, then gains.
@@ -292,8 +304,16 @@ fn check(name: &str) -> bool {
     }
     println!(
         "{name}: {} fires in {} samples inside segments (worst SNIS/boundary {:.2} at {}); \
-         {} of {} transitions missed, worst delay {} samples",
-        t.fires, t.tested, t.worst_ratio, t.where_worst, t.missed, t.transitions, t.worst_delay
+         {} of {} transitions missed within {M} samples after the transient (worst delay {}), \
+         {} within {M} samples of its start",
+        t.fires,
+        t.tested,
+        t.worst_ratio,
+        t.where_worst,
+        t.missed,
+        t.transitions,
+        t.worst_delay,
+        t.missed_from_start
     );
     for (k, (res2, fr2, n)) in &t.rms {
         println!(

@@ -27,14 +27,14 @@
 //! **Friction** (V-A: ≈ 5 N at 28 N) is Coulomb friction opposing the sliding of the
 //! contact point. Where the object's material point at a contact has measurably moved
 //! along the contact plane over the last `friction_window` seconds (three standard
-//! deviations of the pose noise, including what the contact point's own uncertainty
-//! moves it by under the measured rotation), its sliding direction `ŝ_i` is known and
+//! deviations of the pose noise), its sliding direction `ŝ_i` is known and
 //! the contact's wrench base column becomes `G_i − μ [Rᵀŝ_i; c_i × Rᵀŝ_i]` (the force
 //! `φ_i (n − μ ŝ_i)` at the contact point `c_i`): friction is then *explained* and the
-//! decomposition (eq. 30) reconstructs it, leaving only the magnitude error
-//! (`friction_magnitude_std`) and the direction error as noise. A contact standing still
-//! or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in either tangent
-//! direction. The noise is fully correlated between the contacts of one face (they
+//! decomposition (eq. 30) reconstructs it, leaving as noise the magnitude error
+//! (`friction_magnitude_std`), the direction error and the moment of the friction force
+//! about the uncertain contact point (`δc × f`, independent per contact). A contact
+//! standing still or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in
+//! either tangent direction. The noise is fully correlated between the contacts of one face (they
 //! slide together). The friction column depends on the linearisation point only, so
 //! the equations stay linear in `x′`; the number of wrench coordinates, hence the
 //! `6 − r` tested rows that reveal a gain, is unchanged.
@@ -99,7 +99,8 @@ pub struct NmskfConfig {
     pub sign_rows: bool,
     /// Friction with a known sliding direction: when the contact point of an EC has
     /// moved along its face by more than three standard deviations of the pose noise
-    /// within the last `friction_window` seconds, its friction is modelled as
+    /// within the last `friction_window` seconds (and the latest step does not reverse
+    /// it), its friction is modelled as
     /// `−friction · φ_i · ŝ_i` (Coulomb, opposing the sliding direction `ŝ_i`) in the
     /// wrench base, with a relative magnitude uncertainty `friction_magnitude_std`;
     /// otherwise (standing still, reversing) as noise in an unknown tangent direction.
@@ -224,6 +225,9 @@ struct Slide {
     /// Unit sliding direction `Rᵀŝ` in `{g}` and the relative standard deviation of its
     /// perpendicular error, when known.
     dir: Option<(Vector3<f64>, f64)>,
+    /// Standard deviation (m) of the contact point per axis: the friction force acts
+    /// there, so its moment has this arm error.
+    arm: f64,
 }
 
 /// Per-sample work buffers of [`Nmskf::update`], kept between calls so that an update
@@ -616,8 +620,12 @@ impl Nmskf {
 
     /// The sliding state of every EC's contact point at `sample`, from the poses of
     /// the last `friction_window` seconds: the displacement of the object's material
-    /// point at the contact, projected on the contact plane, once it exceeds three
-    /// standard deviations of the pose noise (`2 (σ_t² + σ_θ² |c|²)` per axis).
+    /// point at the contact, projected on the contact plane, over the shortest lag at
+    /// which it exceeds three standard deviations of the pose noise
+    /// (`2 (σ_t² + σ_θ² |c|²)` per axis), and not contradicted by the latest step (a
+    /// reversal). The contact point's own uncertainty `σ_c` (under the rotation over
+    /// the lag it turns the direction) sets the direction error, and is the arm error
+    /// of the friction moment.
     fn slides_into(&self, sample: &Sample, out: &mut Vec<Slide>) {
         out.clear();
         let mu_f = self.cfg.friction;
@@ -642,6 +650,8 @@ impl Nmskf {
                         .map(|j| self.p[(b.offset + j, b.offset + j)])
                         .sum::<f64>()
                         / 3.0;
+                    // The latest step: a direction that it contradicts is a reversal.
+                    let mut latest: Option<Vector3<f64>> = None;
                     for (th, ph) in self.history.iter().rev() {
                         let dt = sample.t - th;
                         if dt.is_nan() || dt <= 0.0 {
@@ -650,16 +660,24 @@ impl Nmskf {
                         if dt > self.cfg.friction_window {
                             break;
                         }
+                        // The direction is known once the step exceeds the pose noise;
+                        // the contact point's own uncertainty turns it (under rotation).
                         let dr = (sample.pose.r - ph.r).norm_squared();
-                        let sd = (2.0 * (st2 + sr2 * cg.norm_squared()) + dr * var_c).sqrt();
+                        let sd0 = (2.0 * (st2 + sr2 * cg.norm_squared())).sqrt();
+                        let sd = (sd0 * sd0 + dr * var_c).sqrt();
                         let d = cw - ph.transform(&cg);
                         let dtan = d - nw * nw.dot(&d);
                         let len = dtan.norm();
-                        if len >= 3.0 * sd && len.is_finite() {
+                        let back = latest.get_or_insert(dtan).dot(&dtan) < 0.0;
+                        if back {
+                            break;
+                        }
+                        if len >= 3.0 * sd0 && len.is_finite() {
                             let s_g = sample.pose.r.transpose() * (dtan / len);
                             let m = cg.cross(&s_g);
                             sl.col = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]) * -mu_f;
                             sl.dir = Some((s_g, sd / len));
+                            sl.arm = var_c.sqrt();
                             break;
                         }
                     }
@@ -713,7 +731,8 @@ impl Nmskf {
         mlin.resize(n, 0.0);
         for b in blocks.iter() {
             let model = b.kind.model();
-            model.lift(&b.lin, &mut mlin[b.offset..b.offset + model.n_lift()]);
+            let nl = model.n_lift();
+            model.lift(&b.lin, &mut mlin[b.offset..b.offset + nl]);
         }
         let mlin_v = DVector::from_column_slice(&mlin);
         sc.mlin = mlin;
@@ -985,6 +1004,16 @@ impl Nmskf {
                     for ((t, col), sg) in axes.iter().zip(cols.iter_mut()).zip(sigs) {
                         let mm = c.cross(t);
                         *col += Vector6::new(t[0], t[1], t[2], mm[0], mm[1], mm[2]) * sg;
+                    }
+                    // The arm of a known friction force: `δc × f` for an error `δc` of
+                    // the contact point in its plane (independent per contact).
+                    if let Some(sl) = sc.slides.get(i).filter(|sl| sl.dir.is_some()) {
+                        let f = axes[0] * (sig * std::f64::consts::SQRT_2);
+                        let cols = [axes[0], axes[1]].map(|e| {
+                            let mm = e.cross(&f) * sl.arm;
+                            Vector6::new(0.0, 0.0, 0.0, mm[0], mm[1], mm[2])
+                        });
+                        groups.push((nalgebra::Vector3::zeros(), [axes[0], axes[1]], cols));
                     }
                 }
                 for (_, _, cols) in groups.iter() {

@@ -1,0 +1,138 @@
+//! The wrench reconstruction of eq. 30 against the simulator's true friction (the
+//! paper's Fig. 7 argument): with the TRUE segmentation of `cube_in_corner` given, the
+//! RMS of the force residual `w − Ĝ φ̂` over CF1 (v-f) and CF2 (e-f) is below the RMS of
+//! the friction force the simulator applied, on each of 5 seeds — because the NMSKF
+//! models Coulomb friction along the measured sliding direction of each contact point.
+//! With that model switched off (`friction_window = 0`, friction as noise of unknown
+//! direction only) the same residual is above the friction level: the test fails
+//! without the model.
+
+use nalgebra::{DVector, Vector3};
+use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
+use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::model::init::vertex_face_from_wrench;
+use polyfeat::model::EcKind;
+use polyfeat::sim::{scenario, simulate, SegmentKind, Simulation};
+
+/// The true model of CF2: both vertices on one face, `(a, b, c, d)` of block 2 equal
+/// to block 1's (CF state `[p1, n1, d1, p2, n2, d2]`).
+struct SameFace;
+
+impl Constraints for SameFace {
+    fn len(&self) -> usize {
+        4
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for r in 0..4 {
+            res[r] = x[10 + r] - x[3 + r];
+            jac[r * n + 10 + r] = 1.0;
+            jac[r * n + 3 + r] = -1.0;
+        }
+    }
+}
+
+/// Re-linearise every block at the projection onto the true model.
+fn relinearise(f: &mut Nmskf) {
+    let post = f.posterior();
+    let info = Information::from_posterior(&post).expect("information");
+    let lift = CfLift::new(&post.kinds);
+    let norm = Normalisation::new(&post.kinds);
+    let cons: Vec<&dyn Constraints> = if post.kinds.len() == 2 {
+        vec![&SameFace]
+    } else {
+        vec![]
+    };
+    if let Ok(p) = project(
+        &info,
+        &lift,
+        &norm,
+        &cons,
+        &post.lin,
+        &ProjectionConfig::default(),
+    ) {
+        for i in 0..post.kinds.len() {
+            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
+        }
+    }
+}
+
+/// RMS force residual and RMS true friction force (N) per segment, CF1 and CF2.
+fn residuals(sim: &Simulation, window: f64) -> [(f64, f64); 2] {
+    let prior = PriorConfig::default();
+    let pc = default_prior_cov(EcKind::VertexFace, &prior);
+    let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
+    cfg.friction = 0.2;
+    cfg.friction_window = window;
+    let mut f = Nmskf::new(cfg).expect("filter");
+    let segs: Vec<_> = sim
+        .truth
+        .segments
+        .iter()
+        .filter(|g| g.kind == SegmentKind::Contact)
+        .cloned()
+        .collect();
+    assert_eq!(segs[0].formation, "v-f");
+    assert_eq!(segs[1].formation, "e-f");
+    let mut out = [(0.0, 0.0); 2];
+    for (si, seg) in segs.iter().take(2).enumerate() {
+        let first = &sim.samples[seg.start];
+        if si == 0 {
+            let x0 = vertex_face_from_wrench(&first.wrench, &first.pose, 1.0).expect("force");
+            f.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
+                .expect("add v1");
+        } else {
+            // V-A prior of the new EC on the known face, tied to it (one face).
+            let n1 = f.blocks()[0].lin.clone();
+            let x2 = DVector::from_vec(vec![0.0, 0.0, 0.0, n1[3], n1[4], n1[5], n1[6]]);
+            f.add_contact(EcKind::VertexFace, &x2, &pc).expect("add v2");
+            f.tie_faces(0, 1, 1e-4, 1e-4).expect("tie");
+        }
+        let (mut r2, mut f2) = (0.0, 0.0);
+        for (k, idx) in (seg.start..=seg.end).enumerate() {
+            let u = f.update(&sim.samples[idx]).expect("update");
+            r2 += u.residual[0] * u.residual[0];
+            let fr: Vector3<f64> = sim.truth.friction_forces[idx]
+                .iter()
+                .map(|v| Vector3::new(v[0], v[1], v[2]))
+                .sum();
+            f2 += fr.norm_squared();
+            if relinearise_due(k + 1) {
+                relinearise(&mut f);
+            }
+        }
+        let n = (seg.end - seg.start + 1) as f64;
+        out[si] = ((r2 / n).sqrt(), (f2 / n).sqrt());
+    }
+    out
+}
+
+#[test]
+fn reconstruction_leaves_less_than_the_friction_it_models() {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let mut checked = 0;
+    for seed in 0..5 {
+        let sim = simulate(&s, seed).expect("simulate");
+        let with = residuals(&sim, 0.5);
+        let without = residuals(&sim, 0.0);
+        for (cf, ((res, fric), (res0, fric0))) in with.iter().zip(&without).enumerate() {
+            assert!(*fric > 1.0, "seed {seed} CF{}: the scenario slides", cf + 1);
+            assert_eq!(fric, fric0);
+            assert!(
+                res < fric,
+                "seed {seed} CF{}: residual RMS {res:.2} N not below friction {fric:.2} N",
+                cf + 1
+            );
+            assert!(
+                res0 > fric0,
+                "seed {seed} CF{}: without the friction model the residual ({res0:.2} N) \
+                 should exceed the friction ({fric0:.2} N)",
+                cf + 1
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 10);
+}
