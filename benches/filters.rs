@@ -1,5 +1,7 @@
 //! Per-sample NMSKF update and IEKF projection cost for 1, 2, 4 and 8 v-f ECs.
-//! Target (issue 2): ≤ 5 µs per EC per sample for the NMSKF update.
+//! Target (issue 2): ≤ 5 µs per EC per sample for the NMSKF update. The update is
+//! measured without friction and with the pipeline's friction model (`μ = 0.2`, the
+//! sliding directions from the pose history).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DVector, Vector3, Vector6};
@@ -38,9 +40,11 @@ fn sample(k: usize, i: usize) -> Sample {
     }
 }
 
-fn filter(k: usize) -> Nmskf {
+fn filter(k: usize, friction: f64) -> Nmskf {
     let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
-    let mut f = Nmskf::new(NmskfConfig::new(noise)).unwrap();
+    let mut cfg = NmskfConfig::new(noise);
+    cfg.friction = friction;
+    let mut f = Nmskf::new(cfg).unwrap();
     let prior = PriorConfig::default();
     for j in 0..k {
         let a = j as f64 * 2.4;
@@ -67,24 +71,26 @@ fn filter(k: usize) -> Nmskf {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut g = c.benchmark_group("nmskf_update");
-    for k in [1usize, 2, 4, 8] {
-        let f0 = filter(k);
-        let samples: Vec<Sample> = (200..1200).map(|i| sample(k, i)).collect();
-        g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
-            let mut f = f0.clone();
-            let mut i = 0;
-            b.iter(|| {
-                let s = &samples[i % samples.len()];
-                i += 1;
-                black_box(f.update(black_box(s)).unwrap());
-            })
-        });
+    for (group, friction) in [("nmskf_update", 0.0), ("nmskf_update_friction", 0.2)] {
+        let mut g = c.benchmark_group(group);
+        for k in [1usize, 2, 4, 8] {
+            let f0 = filter(k, friction);
+            let samples: Vec<Sample> = (200..1200).map(|i| sample(k, i)).collect();
+            g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
+                let mut f = f0.clone();
+                let mut i = 0;
+                b.iter(|| {
+                    let s = &samples[i % samples.len()];
+                    i += 1;
+                    black_box(f.update(black_box(s)).unwrap());
+                })
+            });
+        }
+        g.finish();
     }
-    g.finish();
     let mut g = c.benchmark_group("iekf_projection");
     for k in [1usize, 2, 4, 8] {
-        let f = filter(k);
+        let f = filter(k, 0.0);
         let kinds = vec![EcKind::VertexFace; k];
         let post = f.posterior();
         let lift = CfLift::new(&kinds);
