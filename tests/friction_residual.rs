@@ -59,13 +59,15 @@ fn relinearise(f: &mut Nmskf) {
     }
 }
 
-/// RMS force residual and RMS true friction force (N) per segment, CF1 and CF2.
-fn residuals(sim: &Simulation, window: f64) -> [(f64, f64); 2] {
+/// RMS force residual and RMS true friction force (N) per segment, CF1 and CF2, and
+/// the friction coefficient in use at the end.
+fn residuals(sim: &Simulation, window: f64) -> ([(f64, f64); 2], f64) {
     let prior = PriorConfig::default();
     let pc = default_prior_cov(EcKind::VertexFace, &prior);
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = 0.2;
     cfg.friction_window = window;
+    cfg.estimate_friction = window > 0.0;
     let mut f = Nmskf::new(cfg).expect("filter");
     let segs: Vec<_> = sim
         .truth
@@ -106,7 +108,7 @@ fn residuals(sim: &Simulation, window: f64) -> [(f64, f64); 2] {
         let n = (seg.end - seg.start + 1) as f64;
         out[si] = ((r2 / n).sqrt(), (f2 / n).sqrt());
     }
-    out
+    (out, f.friction_coefficient())
 }
 
 #[test]
@@ -115,8 +117,8 @@ fn reconstruction_leaves_less_than_the_friction_it_models() {
     let mut checked = 0;
     for seed in 0..5 {
         let sim = simulate(&s, seed).expect("simulate");
-        let with = residuals(&sim, 0.5);
-        let without = residuals(&sim, 0.0);
+        let (with, _) = residuals(&sim, 0.5);
+        let (without, _) = residuals(&sim, 0.0);
         for (cf, ((res, fric), (res0, fric0))) in with.iter().zip(&without).enumerate() {
             assert!(*fric > 1.0, "seed {seed} CF{}: the scenario slides", cf + 1);
             assert_eq!(fric, fric0);
@@ -135,4 +137,27 @@ fn reconstruction_leaves_less_than_the_friction_it_models() {
         }
     }
     assert_eq!(checked, 10);
+}
+
+/// The friction coefficient estimated online from CF1 and CF2 (configured prior 0.2)
+/// against the simulator's Coulomb coefficient `μ`: its friction is `μ φ tanh(v/v₀)`,
+/// so the effective coefficient is a little below `μ` (the contacts slide at up to a
+/// few cm/s, `v₀` = 2 mm/s). Checked for a low, the built-in and a high `μ`.
+#[test]
+fn friction_coefficient_is_estimated_online() {
+    let mut checked = 0;
+    for mu in [0.1, 0.18, 0.4] {
+        let mut s = scenario("cube_in_corner").expect("scenario");
+        s.friction = mu;
+        for seed in 0..3 {
+            let sim = simulate(&s, seed).expect("simulate");
+            let (_, est) = residuals(&sim, 0.5);
+            assert!(
+                est > 0.8 * mu && est < 1.05 * mu,
+                "seed {seed}: estimated {est:.4} for a simulated coefficient {mu}"
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 9);
 }

@@ -27,17 +27,18 @@
 //! **Friction** (V-A: ≈ 5 N at 28 N) is Coulomb friction opposing the sliding of the
 //! contact point. Where the object's material point at a contact has measurably moved
 //! along the contact plane over the last `friction_window` seconds (three standard
-//! deviations of the pose noise), its sliding direction `ŝ_i` is known and
-//! the contact's wrench base column becomes `G_i − μ [Rᵀŝ_i; c_i × Rᵀŝ_i]` (the force
+//! deviations of the pose noise), its sliding direction `ŝ_i` is known and the
+//! contact's wrench base column becomes `G_i − μ [Rᵀŝ_i; c_i × Rᵀŝ_i]` (the force
 //! `φ_i (n − μ ŝ_i)` at the contact point `c_i`): friction is then *explained* and the
 //! decomposition (eq. 30) reconstructs it, leaving as noise the magnitude error
 //! (`friction_magnitude_std`), the direction error and the moment of the friction force
 //! about the uncertain contact point (`δc × f`, independent per contact). A contact
 //! standing still or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in
-//! either tangent direction. The noise is fully correlated between the contacts of one face (they
-//! slide together). The friction column depends on the linearisation point only, so
-//! the equations stay linear in `x′`; the number of wrench coordinates, hence the
-//! `6 − r` tested rows that reveal a gain, is unchanged.
+//! either tangent direction. The noise is fully correlated between the contacts of one
+//! face (they slide together). The coefficient `μ` itself is estimated online
+//! ([`Nmskf::friction_coefficient`]). The friction column depends on the linearisation
+//! point only, so the equations stay linear in `x′`; the number of wrench coordinates,
+//! hence the `6 − r` tested rows that reveal a gain, is unchanged.
 //!
 //! **Face ties.** Once a model that puts two vertices on one face is selected, the two
 //! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
@@ -110,6 +111,14 @@ pub struct NmskfConfig {
     /// direction (the coefficient is not known exactly and friction saturates with
     /// speed).
     pub friction_magnitude_std: f64,
+    /// Estimate the friction coefficient online (least squares over the tested wrench
+    /// rows of the samples with a known sliding direction, see
+    /// [`Nmskf::friction_coefficient`]), starting from `friction` with the weight of
+    /// `friction_prior_samples` samples; `friction` stays the coefficient of the
+    /// unknown-direction noise scale until data arrive.
+    pub estimate_friction: bool,
+    /// Weight of the configured `friction` against the data, in samples.
+    pub friction_prior_samples: f64,
 }
 
 impl NmskfConfig {
@@ -126,6 +135,8 @@ impl NmskfConfig {
             sign_rows: true,
             friction_window: 0.5,
             friction_magnitude_std: 0.5,
+            estimate_friction: true,
+            friction_prior_samples: 50.0,
         }
     }
 }
@@ -210,6 +221,8 @@ pub struct Nmskf {
     /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
     /// contact points for the friction model.
     history: std::collections::VecDeque<(f64, Pose)>,
+    /// Online friction estimate: `Σ vᵀv` and `Σ vᵀv μ_k` over the samples used.
+    mu_stats: (f64, f64, usize),
     scratch: Scratch,
 }
 
@@ -228,6 +241,8 @@ struct Slide {
     /// Standard deviation (m) of the contact point per axis: the friction force acts
     /// there, so its moment has this arm error.
     arm: f64,
+    /// `[Rᵀŝ; c × Rᵀŝ]`: the friction wrench per unit `μ φ` (zero when unknown).
+    unit: Vector6<f64>,
 }
 
 /// Per-sample work buffers of [`Nmskf::update`], kept between calls so that an update
@@ -259,6 +274,8 @@ struct Scratch {
     keys: Vec<Key>,
     /// Sliding state per block.
     slides: Vec<Slide>,
+    /// This sample's friction evidence `(vᵀv, yᵀv)` (see `step`).
+    mu_sample: Option<(f64, f64)>,
     /// Whitened row operators `u` of the dense (wrench and sign) rows, and `Wᵀ u`.
     urows: Vec<Vector6<f64>>,
     uws: Vec<Vector6<f64>>,
@@ -362,6 +379,7 @@ impl Nmskf {
             ties: Vec::new(),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
+            mu_stats: (0.0, 0.0, 0),
             scratch: Scratch::default(),
         })
     }
@@ -604,7 +622,13 @@ impl Nmskf {
         let mut slides = std::mem::take(&mut self.scratch.slides);
         self.slides_into(sample, &mut slides);
         self.scratch.slides = slides;
+        let mu_used = self.friction_coefficient();
         let stepped = self.step(sample);
+        if let (Ok(_), Some((vv, yv))) = (&stepped, self.scratch.mu_sample) {
+            let mu_k = mu_used - yv / vv;
+            let (a, b, n) = self.mu_stats;
+            self.mu_stats = (a + vv, b + vv * mu_k, n + 1);
+        }
         if self.history.len() == HISTORY {
             self.history.pop_front();
         }
@@ -618,6 +642,27 @@ impl Nmskf {
         }
     }
 
+    /// The friction coefficient in use: the configured one, or its online estimate.
+    ///
+    /// With `N` the tested directions (orthogonal to the whitened base, friction at the
+    /// current `μ̂` included), the tested rows of a sample see
+    /// `y = Nᵀ W w ≈ (μ̂ − μ) v` with `v = Nᵀ W Σ_i φ̂_i [Rᵀŝ_i; c_i × Rᵀŝ_i]`; each sample
+    /// gives `μ_k = μ̂ − yᵀv / vᵀv` with weight `vᵀv`, and the estimate is their weighted
+    /// mean, with the configured `friction` counted as `friction_prior_samples` samples
+    /// of average weight. One sample moves it by `1/n` of its own estimate, so a newly
+    /// gained contact's unexplained wrench is not absorbed into `μ̂`.
+    pub fn friction_coefficient(&self) -> f64 {
+        let (a, b, _) = self.mu_stats;
+        let w0 = self.cfg.friction_prior_samples.max(0.0);
+        if !self.cfg.estimate_friction || a <= 0.0 {
+            return self.cfg.friction;
+        }
+        // The prior counts as `w0` samples of the mean information per sample.
+        let n = self.mu_stats.2.max(1) as f64;
+        let a0 = w0 * a / n;
+        ((b + a0 * self.cfg.friction) / (a + a0)).max(0.0)
+    }
+
     /// The sliding state of every EC's contact point at `sample`, from the poses of
     /// the last `friction_window` seconds: the displacement of the object's material
     /// point at the contact, projected on the contact plane, over the shortest lag at
@@ -628,13 +673,13 @@ impl Nmskf {
     /// of the friction moment.
     fn slides_into(&self, sample: &Sample, out: &mut Vec<Slide>) {
         out.clear();
-        let mu_f = self.cfg.friction;
+        let mu_f = self.friction_coefficient();
         let sp = &self.cfg.noise.pose;
         let st2 = (sp[(0, 0)] + sp[(1, 1)] + sp[(2, 2)]) / 3.0;
         let sr2 = (sp[(3, 3)] + sp[(4, 4)] + sp[(5, 5)]) / 3.0;
         for b in &self.blocks {
             let mut sl = Slide::default();
-            if mu_f > 0.0 && self.cfg.friction_window > 0.0 {
+            if self.cfg.friction > 0.0 && self.cfg.friction_window > 0.0 {
                 let model = b.kind.model();
                 let g = model.wrench_base(&b.lin, &sample.pose);
                 let u = Vector3::new(g[0], g[1], g[2]);
@@ -675,7 +720,8 @@ impl Nmskf {
                         if len >= 3.0 * sd0 && len.is_finite() {
                             let s_g = sample.pose.r.transpose() * (dtan / len);
                             let m = cg.cross(&s_g);
-                            sl.col = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]) * -mu_f;
+                            sl.unit = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]);
+                            sl.col = sl.unit * -mu_f;
                             sl.dir = Some((s_g, sd / len));
                             sl.arm = var_c.sqrt();
                             break;
@@ -771,6 +817,29 @@ impl Nmskf {
         } else {
             6 - rank
         };
+        // Online friction coefficient: with `N ⊥ W Ĝ` (friction at μ̂ included), the
+        // tested rows see `Nᵀ W w ≈ (μ̂ − μ) Nᵀ W Σ φ̂_i f_i`.
+        if cfg.estimate_friction && !marginal && n_w > 0 {
+            let mut fw = Vector6::zeros();
+            for (i, sl) in sc.slides.iter().enumerate() {
+                fw += sl.unit * phi.get(i).copied().unwrap_or(0.0).max(0.0);
+            }
+            let fw = *whiten * fw;
+            let (mut vv, mut yv) = (0.0, 0.0);
+            for r in 0..n_w {
+                let c = null.column(r);
+                let v = c.dot(&fw);
+                vv += v * v;
+                yv += c.dot(&ww) * v;
+            }
+            sc.mu_sample = if vv > 1.0 && vv.is_finite() && yv.is_finite() {
+                Some((vv, yv))
+            } else {
+                None
+            };
+        } else {
+            sc.mu_sample = None;
+        }
         // Active sign constraints (eqs. 5–7): an identifiable wrench coordinate that
         // came out negative. Each adds the pseudo-measurement φ_i(x′) = 0, with φ_i(x′)
         // the least-squares coordinate as a function of the geometry,
