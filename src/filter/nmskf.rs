@@ -36,9 +36,12 @@
 //! standing still or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in
 //! either tangent direction. The noise is fully correlated between the contacts of one
 //! face (they slide together). The coefficient `μ` itself is estimated online
-//! ([`Nmskf::friction_coefficient`]). The friction column depends on the linearisation
-//! point only, so the equations stay linear in `x′`; the number of wrench coordinates,
-//! hence the `6 − r` tested rows that reveal a gain, is unchanged.
+//! ([`Nmskf::friction_coefficient`]). The sliding direction and the normal are taken at
+//! the linearisation point; for v-f the moment arm `p = Nᵀn̂` is linear in the lift and
+//! its derivative is part of `H` (held at `x̂` instead, the arm would only follow the
+//! re-linearisations: a feedback loop that drove an unobserved vertex height and face
+//! offset to metres). The number of wrench coordinates, hence the `6 − r` tested rows
+//! that reveal a gain, is unchanged.
 //!
 //! **Face ties.** Once a model that puts two vertices on one face is selected, the two
 //! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
@@ -108,8 +111,11 @@ pub struct NmskfConfig {
     /// `0` disables the history (always an unknown direction).
     pub friction_window: f64,
     /// Relative standard deviation of the friction magnitude along a known sliding
-    /// direction (the coefficient is not known exactly and friction saturates with
-    /// speed).
+    /// direction (default 1): the coefficient is not known exactly and friction
+    /// saturates with speed, errors that persist over many samples, which white noise
+    /// of the size of the error itself would over-weight (with 0.5 the friction
+    /// moments' information on the contact heights made "two independent v-f" beat the
+    /// e-f model on a CF2 seed).
     pub friction_magnitude_std: f64,
     /// Estimate the friction coefficient online (least squares over the tested wrench
     /// rows of the samples with a known sliding direction, see
@@ -134,7 +140,7 @@ impl NmskfConfig {
             friction: 0.0,
             sign_rows: true,
             friction_window: 0.5,
-            friction_magnitude_std: 0.5,
+            friction_magnitude_std: 1.0,
             estimate_friction: true,
             friction_prior_samples: 50.0,
         }
@@ -735,6 +741,7 @@ impl Nmskf {
 
     /// The measurement update proper; `None` when there is no equation.
     fn step(&mut self, sample: &Sample) -> Result<Option<Tested>, FilterError> {
+        let friction_mu = self.friction_coefficient();
         let Nmskf {
             cfg,
             whiten,
@@ -929,6 +936,18 @@ impl Nmskf {
                     EcKind::VertexFace | EcKind::FaceVertex => 9,
                     EcKind::EdgeEdge => nl,
                 };
+                // The friction column's moment arm moves with the vertex: for v-f,
+                // `p = Nᵀ n̂` (n̂ the unit normal at x̂), so `−μ (p × s)` is linear in `N`
+                // and its derivative belongs in `H` (else the arm only follows the
+                // linearisation point, a feedback loop along unobserved directions).
+                let fr = match (b.kind, sc.slides.get(i).and_then(|sl| sl.dir)) {
+                    (EcKind::VertexFace, Some((sdir, _))) => {
+                        let nh = Vector3::new(b.lin[3], b.lin[4], b.lin[5]);
+                        (nh.norm() > 1e-12).then(|| (nh.normalize(), sdir))
+                    }
+                    _ => None,
+                };
+                let mu_f = friction_mu;
                 for (r, uw) in uws.iter().enumerate() {
                     let base = (k + r) * n + b.offset;
                     let cols = if r < n_w { nl } else { arms };
@@ -938,6 +957,15 @@ impl Nmskf {
                             acc += uw[q] * sc.jac[q * nl + j];
                         }
                         sc.h[base + j] = acc * (-ph);
+                    }
+                    if let Some((nh, sdir)) = fr {
+                        let um = Vector3::new(uw[3], uw[4], uw[5]);
+                        let sx = sdir.cross(&um);
+                        for ii in 0..3 {
+                            for aa in 0..3 {
+                                sc.h[base + 3 * ii + aa] += ph * mu_f * nh[ii] * sx[aa];
+                            }
+                        }
                     }
                 }
                 dgz += model.wrench_base_jac_z(&b.lin, &sample.pose) * ph;
