@@ -266,7 +266,7 @@ struct Scratch {
     /// Equation noise `R_eff`, then the innovation covariance `S` (column-major `m × m`).
     s: Vec<f64>,
     /// The lift of the linearisation point, `g(x̂)`.
-    mlin: Vec<f64>,
+    mlin: DVector<f64>,
     /// `P Hᵀ`, then `P Hᵀ L_S⁻ᵀ` (column-major `n × m`).
     ph: Vec<f64>,
     /// Model Jacobian buffer.
@@ -780,15 +780,16 @@ impl Nmskf {
         // split of the load between the contacts is arbitrary, and the equations
         // linearised there feed the state with wrong information: with the true model,
         // SNIS fired on 25 % of the f-f + v-f samples.)
-        let mut mlin = std::mem::take(&mut sc.mlin);
-        mlin.resize(n, 0.0);
+        let mut mlin_v = std::mem::take(&mut sc.mlin);
+        if mlin_v.len() != n {
+            mlin_v = DVector::zeros(n);
+        }
+        let mlin = mlin_v.as_mut_slice();
         for b in blocks.iter() {
             let model = b.kind.model();
             let nl = model.n_lift();
             model.lift(&b.lin, &mut mlin[b.offset..b.offset + nl]);
         }
-        let mlin_v = DVector::from_column_slice(&mlin);
-        sc.mlin = mlin;
         let mlin = &mlin_v;
         // Bilateral least squares (no sign constraint): the linearisation point of the
         // wrench equations.
@@ -808,6 +809,7 @@ impl Nmskf {
             Some(r) => r,
             None => {
                 sc.phi = phi;
+                sc.mlin = mlin_v;
                 sc.phi_std = phi_std;
                 sc.keys = keys;
                 return Err(FilterError::NonFinite {
@@ -883,6 +885,7 @@ impl Nmskf {
         let m = k + nd;
         if m == 0 {
             sc.phi = phi;
+            sc.mlin = mlin_v;
             sc.phi_std = phi_std;
             sc.keys = keys;
             sc.urows = urows;
@@ -1337,6 +1340,7 @@ impl Nmskf {
             }
         }
         sc.phi = phi;
+        sc.mlin = mlin_v;
         sc.phi_std = phi_std;
         sc.keys = keys;
         sc.urows = urows;
@@ -1390,21 +1394,31 @@ impl Nmskf {
         let k = self.blocks.len();
         let (mut phi, mut std) = (Vec::with_capacity(k), Vec::with_capacity(k));
         let mut null = Matrix6::zeros();
-        let keys: Vec<Key> = self
-            .blocks
-            .iter()
-            .enumerate()
-            .map(|(i, b)| {
-                (
-                    b.kind,
-                    b.offset,
-                    slides.get(i).map_or(Vector6::zeros(), |s| s.col),
-                )
-            })
-            .collect();
+        // The keys on the stack up to 16 ECs: this runs for every sample.
+        const STACK: usize = 16;
+        let key = |i: usize, b: &Block| -> Key {
+            let col = slides.get(i).map_or(Vector6::zeros(), |s| s.col);
+            (b.kind, b.offset, col)
+        };
+        let mut stack = [(EcKind::VertexFace, 0usize, Vector6::zeros()); STACK];
+        let heap: Vec<Key>;
+        let keys: &[Key] = if k <= STACK {
+            for (i, (slot, b)) in stack.iter_mut().zip(&self.blocks).enumerate() {
+                *slot = key(i, b);
+            }
+            &stack[..k]
+        } else {
+            heap = self
+                .blocks
+                .iter()
+                .enumerate()
+                .map(|(i, b)| key(i, b))
+                .collect();
+            &heap
+        };
         match decompose(
             &self.whiten,
-            &keys,
+            keys,
             &self.mu,
             sample,
             ww,
