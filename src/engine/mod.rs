@@ -418,6 +418,19 @@ impl<'a> Engine<'a> {
     }
 
     /// Instances of the base selections (hypotheses in force from earlier CFs).
+    /// The hypotheses in force from earlier decisions, with the merges and created
+    /// features they leave (those of the CF's own record included).
+    fn base_overlay(&self, cf: &Cf) -> (Vec<Instance>, Vec<(String, String)>, Vec<Created>) {
+        let base = self.base_instances(cf);
+        let mut merges = cf.base_merges.clone();
+        let mut created = cf.base_created.clone();
+        for i in &base {
+            merges.extend(i.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+            created.extend(creates_of(i));
+        }
+        (base, merges, created)
+    }
+
     fn base_instances(&self, cf: &Cf) -> Vec<Instance> {
         let mut merges: Vec<(String, String)> = Vec::new();
         let mut created: Vec<Created> = Vec::new();
@@ -475,16 +488,7 @@ impl<'a> Engine<'a> {
         }
         let post = cf.nmskf.posterior();
         let info = Information::from_posterior(&post)?;
-        let base = self.base_instances(cf);
-        let (bm, bc) = {
-            let mut m = cf.base_merges.clone();
-            let mut c = cf.base_created.clone();
-            for i in &base {
-                m.extend(i.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
-                c.extend(creates_of(i));
-            }
-            (m, c)
-        };
+        let (base, bm, bc) = self.base_overlay(cf);
         let identity = self.identity(cf);
         let t = cf.template;
         // Primitive options.
@@ -674,13 +678,7 @@ impl<'a> Engine<'a> {
         }
         let post = cf.nmskf.posterior();
         let info = Information::from_posterior(&post)?;
-        let base = self.base_instances(cf);
-        let mut merges = cf.base_merges.clone();
-        let mut created = cf.base_created.clone();
-        for i in &base {
-            merges.extend(i.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
-            created.extend(creates_of(i));
-        }
+        let (base, mut merges, mut created) = self.base_overlay(cf);
         let mut extra: Vec<Instance> = Vec::new();
         for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
             .into_iter()
