@@ -127,7 +127,8 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
 pub struct Diagnostic {
     /// Error or warning.
     pub severity: Severity,
-    /// Stable code, e.g. `E0102` (documented in [`crate::library::codes`]).
+    /// Stable code, e.g. `E0102` (see [`crate::library::LibraryError::code`] and
+    /// [`crate::compile::CompileError::code`]).
     pub code: &'static str,
     /// The headline.
     pub message: String,
