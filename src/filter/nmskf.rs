@@ -280,8 +280,6 @@ struct Scratch {
     keys: Vec<Key>,
     /// Sliding state per block.
     slides: Vec<Slide>,
-    /// This sample's friction evidence `(vᵀv, yᵀv)` (see `step`).
-    mu_sample: Option<(f64, f64)>,
     /// Whitened row operators `u` of the dense (wrench and sign) rows, and `Wᵀ u`.
     urows: Vec<Vector6<f64>>,
     uws: Vec<Vector6<f64>>,
@@ -298,6 +296,8 @@ struct Tested {
     nis_pose: f64,
     n_h: usize,
     log_lik: f64,
+    /// The sample's friction evidence `(vᵀv, yᵀv)` (see [`Nmskf::friction_coefficient`]).
+    mu_sample: Option<(f64, f64)>,
 }
 
 /// Contacts sharing a face normal: their friction forces are correlated.
@@ -625,13 +625,17 @@ impl Nmskf {
                 what: "input sample",
             });
         }
+        let mu_f = self.friction_coefficient();
         let mut slides = std::mem::take(&mut self.scratch.slides);
-        self.slides_into(sample, &mut slides);
+        self.slides_into(sample, mu_f, &mut slides);
         self.scratch.slides = slides;
-        let mu_used = self.friction_coefficient();
-        let stepped = self.step(sample);
-        if let (Ok(_), Some((vv, yv))) = (&stepped, self.scratch.mu_sample) {
-            let mu_k = mu_used - yv / vv;
+        let stepped = self.step(sample, mu_f);
+        if let Ok(Some(Tested {
+            mu_sample: Some((vv, yv)),
+            ..
+        })) = &stepped
+        {
+            let mu_k = mu_f - yv / vv;
             let (a, b, n) = self.mu_stats;
             self.mu_stats = (a + vv, b + vv * mu_k, n + 1);
         }
@@ -658,13 +662,13 @@ impl Nmskf {
     /// of average weight. One sample moves it by `1/n` of its own estimate, so a newly
     /// gained contact's unexplained wrench is not absorbed into `μ̂`.
     pub fn friction_coefficient(&self) -> f64 {
-        let (a, b, _) = self.mu_stats;
+        let (a, b, n) = self.mu_stats;
         let w0 = self.cfg.friction_prior_samples.max(0.0);
         if !self.cfg.estimate_friction || a <= 0.0 {
             return self.cfg.friction;
         }
         // The prior counts as `w0` samples of the mean information per sample.
-        let n = self.mu_stats.2.max(1) as f64;
+        let n = n.max(1) as f64;
         let a0 = w0 * a / n;
         ((b + a0 * self.cfg.friction) / (a + a0)).max(0.0)
     }
@@ -677,9 +681,8 @@ impl Nmskf {
     /// reversal). The contact point's own uncertainty `σ_c` (under the rotation over
     /// the lag it turns the direction) sets the direction error, and is the arm error
     /// of the friction moment.
-    fn slides_into(&self, sample: &Sample, out: &mut Vec<Slide>) {
+    fn slides_into(&self, sample: &Sample, mu_f: f64, out: &mut Vec<Slide>) {
         out.clear();
-        let mu_f = self.friction_coefficient();
         let sp = &self.cfg.noise.pose;
         let st2 = (sp[(0, 0)] + sp[(1, 1)] + sp[(2, 2)]) / 3.0;
         let sr2 = (sp[(3, 3)] + sp[(4, 4)] + sp[(5, 5)]) / 3.0;
@@ -701,6 +704,7 @@ impl Nmskf {
                         .map(|j| self.p[(b.offset + j, b.offset + j)])
                         .sum::<f64>()
                         / 3.0;
+                    let sd0 = (2.0 * (st2 + sr2 * cg.norm_squared())).sqrt();
                     // The latest step: a direction that it contradicts is a reversal.
                     let mut latest: Option<Vector3<f64>> = None;
                     for (th, ph) in self.history.iter().rev() {
@@ -714,7 +718,6 @@ impl Nmskf {
                         // The direction is known once the step exceeds the pose noise;
                         // the contact point's own uncertainty turns it (under rotation).
                         let dr = (sample.pose.r - ph.r).norm_squared();
-                        let sd0 = (2.0 * (st2 + sr2 * cg.norm_squared())).sqrt();
                         let sd = (sd0 * sd0 + dr * var_c).sqrt();
                         let d = cw - ph.transform(&cg);
                         let dtan = d - nw * nw.dot(&d);
@@ -740,8 +743,9 @@ impl Nmskf {
     }
 
     /// The measurement update proper; `None` when there is no equation.
-    fn step(&mut self, sample: &Sample) -> Result<Option<Tested>, FilterError> {
-        let friction_mu = self.friction_coefficient();
+    ///
+    /// `mu_f` is the friction coefficient of this sample's friction columns.
+    fn step(&mut self, sample: &Sample, mu_f: f64) -> Result<Option<Tested>, FilterError> {
         let Nmskf {
             cfg,
             whiten,
@@ -828,6 +832,7 @@ impl Nmskf {
         };
         // Online friction coefficient: with `N ⊥ W Ĝ` (friction at μ̂ included), the
         // tested rows see `Nᵀ W w ≈ (μ̂ − μ) Nᵀ W Σ φ̂_i f_i`.
+        let mut mu_sample = None;
         if cfg.estimate_friction && !marginal && n_w > 0 {
             let mut fw = Vector6::zeros();
             for (i, sl) in sc.slides.iter().enumerate() {
@@ -841,13 +846,7 @@ impl Nmskf {
                 vv += v * v;
                 yv += c.dot(&ww) * v;
             }
-            sc.mu_sample = if vv > 1.0 && vv.is_finite() && yv.is_finite() {
-                Some((vv, yv))
-            } else {
-                None
-            };
-        } else {
-            sc.mu_sample = None;
+            mu_sample = (vv > 1.0 && vv.is_finite() && yv.is_finite()).then_some((vv, yv));
         }
         // Active sign constraints (eqs. 5–7): an identifiable wrench coordinate that
         // came out negative. Each adds the pseudo-measurement φ_i(x′) = 0, with φ_i(x′)
@@ -950,7 +949,6 @@ impl Nmskf {
                     }
                     _ => None,
                 };
-                let mu_f = friction_mu;
                 for (r, uw) in uws.iter().enumerate() {
                     let base = (k + r) * n + b.offset;
                     let cols = if r < n_w { nl } else { arms };
@@ -1091,7 +1089,8 @@ impl Nmskf {
                     let (_, ts, cols) = &mut groups[gi];
                     // A known sliding direction: the magnitude along it and the
                     // direction error across it; else both tangent axes alike.
-                    let (axes, sigs) = match sc.slides.get(i).and_then(|sl| sl.dir) {
+                    let sl = sc.slides.get(i).copied().unwrap_or_default();
+                    let (axes, sigs) = match sl.dir {
                         Some((sdir, rel)) => {
                             let full = sig * std::f64::consts::SQRT_2;
                             (
@@ -1107,13 +1106,13 @@ impl Nmskf {
                     }
                     // The arm of a known friction force: `δc × f` for an error `δc` of
                     // the contact point in its plane (independent per contact).
-                    if let Some(sl) = sc.slides.get(i).filter(|sl| sl.dir.is_some()) {
+                    if sl.dir.is_some() {
                         let f = axes[0] * (sig * std::f64::consts::SQRT_2);
-                        let cols = [axes[0], axes[1]].map(|e| {
+                        let cols = axes.map(|e| {
                             let mm = e.cross(&f) * sl.arm;
                             Vector6::new(0.0, 0.0, 0.0, mm[0], mm[1], mm[2])
                         });
-                        groups.push((nalgebra::Vector3::zeros(), [axes[0], axes[1]], cols));
+                        groups.push((nalgebra::Vector3::zeros(), axes, cols));
                     }
                 }
                 for (_, _, cols) in groups.iter() {
@@ -1351,6 +1350,7 @@ impl Nmskf {
             nis_pose,
             n_h,
             log_lik,
+            mu_sample,
         }))
     }
 
@@ -1482,7 +1482,7 @@ impl Nmskf {
         }
         let ww = self.whiten * sample.wrench;
         let mut slides = Vec::new();
-        self.slides_into(sample, &mut slides);
+        self.slides_into(sample, self.friction_coefficient(), &mut slides);
         let (phi, _) = self.fit(sample, &ww, &slides);
         sample.wrench - self.reconstruct(sample, &phi, &slides)
     }
