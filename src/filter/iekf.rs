@@ -212,8 +212,10 @@ pub struct ProjectionConfig {
     /// Maximum Gauss–Newton (IEKF) iterations.
     pub max_iterations: usize,
     /// Convergence tolerance on the Newton decrement (predicted decrease of the
-    /// negative log posterior, nats).
+    /// negative log posterior), in nats: far below what a Bayes factor resolves.
     pub tolerance: f64,
+    /// The same tolerance relative to the objective's magnitude (for large values).
+    pub relative_tolerance: f64,
     /// Relative singular-value tolerance for constraint ranks.
     pub rank_tol: f64,
 }
@@ -222,7 +224,8 @@ impl Default for ProjectionConfig {
     fn default() -> Self {
         ProjectionConfig {
             max_iterations: 60,
-            tolerance: 1e-8,
+            tolerance: 1e-2,
+            relative_tolerance: 1e-8,
             rank_tol: 1e-8,
         }
     }
@@ -431,9 +434,24 @@ fn minimise(
         }
         f
     };
+    // Start on the constraint manifold: Newton steps of minimum norm onto c(x) = 0
+    // (a reduced model's start rarely satisfies its constraints, e.g. v4 = v2).
     let mut x = x_init.clone();
+    for _ in 0..30 {
+        let (cv, cm) = st.eval(x.as_slice());
+        if cv.amax() < 1e-12 {
+            break;
+        }
+        let (_, dp, _) = null_space(&cm, &cv, cfg.rank_tol);
+        let y = &x + dp;
+        if !y.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        x = y;
+    }
     let mut converged = false;
     let mut iterations = 0;
+    let mut rho = 0.0_f64;
     for it in 0..cfg.max_iterations {
         iterations = it + 1;
         let (f, grad, hess) = objective(&x, &mut g, &mut jg);
@@ -450,16 +468,16 @@ fn minimise(
                 dim: nx,
             })?;
         let hg = hc.solve(&grad);
-        let (delta, pinv) = if cm.nrows() > 0 {
+        let (delta, pinv, multipliers) = if cm.nrows() > 0 {
             let y = hc.solve(&cm.transpose());
             let schur = &cm * &y;
             let lam = pinv_sym(&schur, 1e-12) * (&cv - &cm * &hg);
-            let delta = -(&hg + &y * lam);
+            let delta = -(&hg + &y * &lam);
             let cct = &cm * cm.transpose();
             let pinv = cm.transpose() * pinv_sym(&cct, 1e-12);
-            (delta, pinv)
+            (delta, pinv, lam)
         } else {
-            (-hg, DMatrix::zeros(nx, 0))
+            (-hg, DMatrix::zeros(nx, 0), DVector::zeros(0))
         };
         // Newton decrement: the predicted decrease of F in nats (scale-free).
         let decrement = -grad.dot(&delta);
@@ -478,19 +496,32 @@ fn minimise(
             }
             y
         };
-        let f_ref = if violation < 1e-9 { f } else { f64::INFINITY };
+        // Backtrack on the exact-penalty merit F + ρ‖c‖₁ (ρ above the multipliers), so
+        // that an infeasible iterate cannot run away.
+        rho = rho.max(2.0 * multipliers.amax() + 1e-9);
+        let merit = |y: &DVector<f64>, st: &mut Stacked, g: &mut [f64], jg: &mut [f64]| {
+            let (cy, _) = st.eval(y.as_slice());
+            value(y, g, jg) + rho * cy.iter().map(|v| v.abs()).sum::<f64>()
+        };
+        let m_ref = f + rho * cv.iter().map(|v| v.abs()).sum::<f64>();
         let mut step = 1.0;
         let mut x_new = restore(&x + &delta, st);
-        for _ in 0..12 {
-            let fn_ = value(&x_new, &mut g, &mut jg);
-            if fn_.is_finite() && fn_ <= f_ref + 1e-9 * (1.0 + f_ref.abs()) {
-                break;
-            }
-            if !f_ref.is_finite() && fn_.is_finite() {
+        let mut accepted = false;
+        for _ in 0..20 {
+            let m_new = merit(&x_new, st, &mut g, &mut jg);
+            if m_new.is_finite() && m_new <= m_ref + 1e-9 * (1.0 + m_ref.abs()) {
+                accepted = true;
                 break;
             }
             step *= 0.5;
             x_new = restore(&x + &delta * step, st);
+        }
+        if !accepted {
+            // No step decreases the merit: x is a minimum to working precision if the
+            // predicted decrease is small, otherwise the iteration is stuck.
+            converged = violation < 1e-10
+                && decrement.abs() < (10.0 * cfg.tolerance).max(1e-6 * (1.0 + f.abs()));
+            break;
         }
         x = x_new;
         if !x.iter().all(|v| v.is_finite()) {
@@ -498,7 +529,9 @@ fn minimise(
                 what: "IEKF iterate",
             });
         }
-        if decrement.abs() < cfg.tolerance * (1.0 + f.abs()) && violation < 1e-10 {
+        if decrement.abs() < cfg.tolerance.max(cfg.relative_tolerance * (1.0 + f.abs()))
+            && violation < 1e-10
+        {
             converged = true;
             break;
         }
