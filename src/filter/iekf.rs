@@ -270,6 +270,14 @@ impl<'a> Stacked<'a> {
             jac: vec![0.0; m * n_x],
         }
     }
+    /// [`Stacked::eval`] restricted to the rows in `keep`.
+    fn eval_rows(&mut self, x: &[f64], keep: &[usize]) -> (DVector<f64>, DMatrix<f64>) {
+        let (cv, cm) = self.eval(x);
+        if keep.len() == cv.len() {
+            return (cv, cm);
+        }
+        (cv.select_rows(keep), cm.select_rows(keep))
+    }
     fn eval(&mut self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
         let mut o = 0;
         for s in &self.sets {
@@ -360,11 +368,44 @@ fn null_space_pinv(
     (t, dp, rank, pinv)
 }
 
+/// Solutions `M⁺ b` with a symmetric positive semi-definite matrix `M`: by Cholesky
+/// where it is well conditioned (the usual case once redundant constraint rows are
+/// left out), else by the eigen pseudo-inverse (eigenvalues below `tol` times the
+/// largest dropped).
+enum SymSolve {
+    Cholesky(nalgebra::Cholesky<f64, nalgebra::Dyn>),
+    Pinv(DMatrix<f64>),
+}
+
+impl SymSolve {
+    fn new(m: &DMatrix<f64>, tol: f64) -> Self {
+        // A tiny Cholesky pivot reveals a near-singular matrix: the pivots satisfy
+        // λ_min ≤ min lᵢᵢ² and max lᵢᵢ² ≤ λ_max; their ratio is required to be far
+        // above the tolerance.
+        if let Some(c) = m.clone().cholesky() {
+            let d = c.l_dirty().diagonal();
+            let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), v| {
+                (lo.min(v * v), hi.max(v * v))
+            });
+            if lo > hi * tol * 1e4 {
+                return SymSolve::Cholesky(c);
+            }
+        }
+        SymSolve::Pinv(pinv_sym(m, tol))
+    }
+
+    fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
+        match self {
+            SymSolve::Cholesky(c) => c.solve(b),
+            SymSolve::Pinv(p) => p * b,
+        }
+    }
+}
+
 /// Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues below
 /// `tol` times the largest are dropped).
 fn pinv_sym(m: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
-    let n = m.nrows();
-    if n == 0 {
+    if m.nrows() == 0 {
         return DMatrix::zeros(0, 0);
     }
     let eig = SymmetricEigen::new((m + m.transpose()) * 0.5);
@@ -372,6 +413,32 @@ fn pinv_sym(m: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     let thr = (max * tol).max(1e-300);
     let inv = eig.eigenvalues.map(|v| if v > thr { 1.0 / v } else { 0.0 });
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
+}
+
+/// A maximal set of linearly independent rows of `c` (greedy Gram–Schmidt in row
+/// order; a row is dependent when less than `tol` of its norm, relative to the
+/// largest row norm, is outside the span of the rows kept before it).
+fn independent_rows(c: &DMatrix<f64>, tol: f64) -> Vec<usize> {
+    let scale = (0..c.nrows())
+        .map(|i| c.row(i).norm())
+        .fold(0.0_f64, f64::max);
+    let mut basis: Vec<DVector<f64>> = Vec::new();
+    let mut keep = Vec::new();
+    for i in 0..c.nrows() {
+        let mut r = c.row(i).transpose();
+        for _ in 0..2 {
+            for b in &basis {
+                let d = b.dot(&r);
+                r -= b * d;
+            }
+        }
+        let n = r.norm();
+        if n > tol * scale && n > 0.0 {
+            basis.push(r / n);
+            keep.push(i);
+        }
+    }
+    keep
 }
 
 /// Rank of the Jacobian of a constraint set at `x`.
@@ -442,20 +509,26 @@ fn minimise(
         if cv.amax() < 1e-12 {
             break;
         }
-        let (_, dp, _) = null_space(&cm, &cv, cfg.rank_tol);
-        let y = &x + dp;
+        let y = &x - cm.transpose() * SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
         if !y.iter().all(|v| v.is_finite()) {
             break;
         }
         x = y;
     }
+    // Redundant rows (f2 = f1 together with both normalisations) make C Cᵀ singular;
+    // the iteration uses a maximal independent subset of the rows at the start, and
+    // the rest hold with them on the manifold.
+    let keep = {
+        let (_, cm) = st.eval(x.as_slice());
+        independent_rows(&cm, cfg.rank_tol)
+    };
     let mut converged = false;
     let mut iterations = 0;
     let mut rho = 0.0_f64;
     for it in 0..cfg.max_iterations {
         iterations = it + 1;
         let (f, grad, hess) = objective(&x, &mut g, &mut jg);
-        let (cv, cm) = st.eval(x.as_slice());
+        let (cv, cm) = st.eval_rows(x.as_slice(), &keep);
         // Constrained Gauss–Newton step through the Schur complement of the KKT
         // system: δ = −H⁻¹(∇F + Cᵀλ), (C H⁻¹ Cᵀ) λ = c − C H⁻¹ ∇F, with a
         // pseudo-inverse so that redundant constraints (e.g. f2 = f1 with both
@@ -467,32 +540,34 @@ fn minimise(
                 what: "IEKF information",
                 dim: nx,
             })?;
-        let hg = hc.solve(&grad);
-        let (delta, pinv, multipliers) = if cm.nrows() > 0 {
-            let y = hc.solve(&cm.transpose());
-            let schur = &cm * &y;
-            let lam = pinv_sym(&schur, 1e-12) * (&cv - &cm * &hg);
-            let delta = -(&hg + &y * &lam);
-            let cct = &cm * cm.transpose();
-            let pinv = cm.transpose() * pinv_sym(&cct, 1e-12);
-            (delta, pinv, lam)
+        // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
+        let mut lg = grad.clone();
+        hc.l_dirty().solve_lower_triangular_mut(&mut lg);
+        let (delta, multipliers) = if cm.nrows() > 0 {
+            let mut b = cm.transpose();
+            hc.l_dirty().solve_lower_triangular_mut(&mut b);
+            let schur = b.transpose() * &b;
+            let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - b.transpose() * &lg));
+            let delta = -hc.solve(&(&grad + cm.transpose() * &lam));
+            (delta, lam)
         } else {
-            (-hg, DMatrix::zeros(nx, 0), DVector::zeros(0))
+            (-hc.solve(&grad), DVector::zeros(0))
         };
+        let cct = SymSolve::new(&(&cm * cm.transpose()), 1e-12);
         // Newton decrement: the predicted decrease of F in nats (scale-free).
         let decrement = -grad.dot(&delta);
         // Step, then restore feasibility with minimum-norm corrections (second-order
         // correction), and backtrack only if the objective got worse on the manifold.
         let violation = cv.amax();
-        // Restoration steps reuse this iteration's C⁺ (a chord method), so they cost a
-        // constraint evaluation and a product instead of a new decomposition.
+        // Restoration steps reuse this iteration's factorisation of C Cᵀ (a chord method),
+        // so they cost a constraint evaluation and a solve instead of a decomposition.
         let restore = |mut y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
             for _ in 0..4 {
-                let (cvy, _) = st.eval(y.as_slice());
+                let (cvy, _) = st.eval_rows(y.as_slice(), &keep);
                 if cvy.amax() < 1e-13 {
                     break;
                 }
-                y -= &pinv * cvy;
+                y -= cm.transpose() * cct.solve(&cvy);
             }
             y
         };
@@ -500,7 +575,7 @@ fn minimise(
         // that an infeasible iterate cannot run away.
         rho = rho.max(2.0 * multipliers.amax() + 1e-9);
         let merit = |y: &DVector<f64>, st: &mut Stacked, g: &mut [f64], jg: &mut [f64]| {
-            let (cy, _) = st.eval(y.as_slice());
+            let (cy, _) = st.eval_rows(y.as_slice(), &keep);
             value(y, g, jg) + rho * cy.iter().map(|v| v.abs()).sum::<f64>()
         };
         let m_ref = f + rho * cv.iter().map(|v| v.abs()).sum::<f64>();
@@ -538,6 +613,8 @@ fn minimise(
     }
     let (f, _, hess) = objective(&x, &mut g, &mut jg);
     let (cv, cm) = st.eval(x.as_slice());
+    // The rows left out must hold with the others (they do where they were redundant).
+    converged &= cv.amax() < 1e-8;
     let (t, _, _) = null_space(&cm, &cv, cfg.rank_tol);
     Ok(Minimum {
         x,
