@@ -199,6 +199,9 @@ struct Cf {
     evidence: BTreeMap<String, f64>,
     n_params: usize,
     last: Option<Projection>,
+    /// Each compared model's last projection (by its evidence key): the start of its
+    /// next projection, a few iterations away when the data have moved little.
+    starts: BTreeMap<String, DVector<f64>>,
     /// The transition that led into this CF (its proposals are the primitive models).
     origin: Option<TransitionId>,
     /// True once the first selection was made.
@@ -445,18 +448,29 @@ impl<'a> Engine<'a> {
         cf: &Cf,
         info: &Information,
         cons: &[&Instance],
+        key: Option<&str>,
     ) -> Result<Projection, FilterError> {
         let kinds = kinds_of(self.lib, cf.template);
         let lift = CfLift::new(&kinds);
         let norm = Normalisation::new(&kinds);
         let post_lin = cf.nmskf.posterior();
+        let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
+        // This model's own last projection first.
+        if let Some(x0) = key.and_then(|k| cf.starts.get(k)) {
+            if x0.len() == post_lin.lin.len() {
+                if let Ok(p) = project(info, &lift, &norm, &refs, x0, &self.cfg.projection) {
+                    if p.converged {
+                        return Ok(p);
+                    }
+                }
+            }
+        }
         // Start from the last projection, else from the linearisation points (the old
         // blocks' last estimates and a new block's fitted initial estimate).
         let x_init = match &cf.last {
             Some(p) if p.x.len() == post_lin.lin.len() => p.x.clone(),
             _ => post_lin.lin.clone(),
         };
-        let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
         let first = project(info, &lift, &norm, &refs, &x_init, &self.cfg.projection);
         // A second start from the unlifted NMSKF mean guards against a stale start.
         let alt = unlift(&kinds, &post_lin.mu, &post_lin.lin);
@@ -510,6 +524,7 @@ impl<'a> Engine<'a> {
             _ => prims.push(None),
         }
         let mut evidence = BTreeMap::new();
+        let mut starts: Vec<(String, DVector<f64>)> = Vec::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
         let mut best: Option<(f64, Choice, Projection)> = None;
         // Keep the two most plausible primitive models (without reduction) and compare
@@ -521,9 +536,11 @@ impl<'a> Engine<'a> {
                 if let Some((_, inst)) = prim {
                     cons.push(inst);
                 }
-                if let Ok(p) = self.evaluate(cf, &info, &cons) {
-                    if let Some((_, inst)) = prim {
-                        evidence.insert(inst.name.clone(), p.log_evidence);
+                let key = prim.as_ref().map(|(_, inst)| inst.name.clone());
+                if let Ok(p) = self.evaluate(cf, &info, &cons, key.as_deref()) {
+                    if let Some(k) = key {
+                        evidence.insert(k.clone(), p.log_evidence);
+                        starts.push((k, p.x.clone()));
                     }
                     scored.push((p.log_evidence, j));
                 }
@@ -581,9 +598,6 @@ impl<'a> Engine<'a> {
                 if self.duplicates_ec(cf, &mm) {
                     continue;
                 }
-                let Ok(p) = self.evaluate(cf, &info, &all) else {
-                    continue;
-                };
                 let red_name = red
                     .as_ref()
                     .map(|r| r.1.name.clone())
@@ -593,6 +607,10 @@ impl<'a> Engine<'a> {
                     (Some(pn), false) => pn.clone(),
                     (None, _) => red_name.clone(),
                 };
+                let Ok(p) = self.evaluate(cf, &info, &all, Some(&key)) else {
+                    continue;
+                };
+                starts.push((key.clone(), p.x.clone()));
                 evidence.insert(key, p.log_evidence);
                 if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                     let choice: Choice = (
@@ -603,6 +621,7 @@ impl<'a> Engine<'a> {
                 }
             }
         }
+        cf.starts.extend(starts);
         if let Some((_, (prim, red), proj)) = best {
             let old = (
                 cf.primitive.as_ref().map(|r| r.1.clone()),
@@ -689,7 +708,7 @@ impl<'a> Engine<'a> {
             }
         }
         let cons: Vec<&Instance> = base.iter().chain(extra.iter()).collect();
-        if let Ok(p) = self.evaluate(cf, &info, &cons) {
+        if let Ok(p) = self.evaluate(cf, &info, &cons, None) {
             self.relinearise(cf, &p);
             cf.last = Some(p);
         }
@@ -890,6 +909,7 @@ pub fn run(
         evidence: BTreeMap::new(),
         n_params: 0,
         last: None,
+        starts: BTreeMap::new(),
         origin: None,
         decided: false,
     };
@@ -1494,6 +1514,7 @@ fn transform(
         evidence: BTreeMap::new(),
         n_params: to_t.n_params,
         last: None,
+        starts: BTreeMap::new(),
         origin: Some(tid),
         decided: false,
     }))
