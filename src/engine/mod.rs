@@ -14,9 +14,10 @@
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
 //! 5. **Reduced model** (Table I, F_i): the template's reduction hypotheses are compared
-//!    the same way, on top of the hypotheses already selected, and re-compared every
-//!    `reevaluate_every` samples while the CF lasts; when another one becomes more
-//!    plausible the engine switches and records the switch.
+//!    the same way, on top of the hypotheses already selected, and re-compared while
+//!    the CF lasts (after `reevaluate_every` samples, or once the CF's age has doubled
+//!    since the last comparison: ≈ 100, 200, 400, 800 … samples in); when another one
+//!    becomes more plausible the engine switches and records the switch.
 //!
 //! The engine never prints; [`run`] returns a [`report::RunOutput`].
 
@@ -65,8 +66,10 @@ pub struct EngineConfig {
     pub transient_boundary: f64,
     /// Samples collected after a detection before candidates are compared.
     pub decision_window: usize,
-    /// Re-compare the reduced models every this many samples (IV-C step 5).
+    /// Re-compare the reduced models after this many samples (IV-C step 5)...
     pub reevaluate_every: usize,
+    /// ... or after this share of the CF's age, when that is longer.
+    pub reevaluate_growth: f64,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
     /// Coulomb friction coefficient `μ` at each contact: friction opposing the sliding
@@ -94,6 +97,7 @@ impl Default for EngineConfig {
             transient_boundary: 0.60,
             decision_window: 20,
             reevaluate_every: 100,
+            reevaluate_growth: 0.5,
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
@@ -1045,12 +1049,17 @@ pub fn run(
         }
         since_eval += 1;
         age += 1;
-        // Re-linearise at the selected model's projection often while the new contacts'
-        // estimates still move; re-select every `reevaluate_every` samples.
-        if age <= 100 && relinearise_due(age) && since_eval < cfg.reevaluate_every {
+        // Re-linearise at the selected model's projection on the NMSKF's schedule
+        // (often while the new contacts' estimates still move); re-select after
+        // `reevaluate_every` samples, or a `reevaluate_growth` share of the CF's age
+        // when that is longer: the evidence of an old CF moves slowly.
+        let interval = cfg
+            .reevaluate_every
+            .max((cfg.reevaluate_growth * age as f64) as usize);
+        if relinearise_due(age) && since_eval < interval {
             eng.refresh(&mut cf)?;
         }
-        if cf.nmskf.n_contacts() > 0 && since_eval >= cfg.reevaluate_every {
+        if cf.nmskf.n_contacts() > 0 && since_eval >= interval {
             since_eval = 0;
             eng.select_models(&mut cf, k)?;
         }
