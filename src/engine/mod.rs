@@ -9,7 +9,9 @@
 //!    graph allows from the current template — contact gain, contact loss of each EC,
 //!    false alarm — is run from the snapshot over those samples; the consistent candidate
 //!    with the fewest contacts changed wins (false alarm, then loss, then gain), so a
-//!    spurious detection is resolved as "same CF".
+//!    spurious detection is resolved as "same CF". A gained contact must carry load,
+//!    and a lost one must not: its wrench coordinate in the same-CF run over the
+//!    window must not be clearly positive.
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -1356,6 +1358,40 @@ fn decide(
             / buf.len().max(1) as f64;
         if mean_new < (0.1 * mean_f).max(eng.cfg.min_contact_force) {
             c.stat = f64::INFINITY;
+        }
+    }
+    // Conversely, a contact that still carries load is not lost: in the same-CF run
+    // over the window, the EC that a loss removes must not push clearly (mean φ̂ above
+    // a tenth of the measured force and three of its standard deviations). Where its
+    // share is not observable (σ_φ large) the test does not decide.
+    let same_infos = cands[0].infos.clone();
+    if !same_infos.is_empty() {
+        let mean_f: f64 = buf
+            .iter()
+            .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
+            .sum::<f64>()
+            / buf.len().max(1) as f64;
+        for c in cands.iter_mut() {
+            let Some(t) = c.transition else { continue };
+            let tr = &lib.transitions[t].transition;
+            if tr.kind != TransitionKind::Loss {
+                continue;
+            }
+            let lost = tr.lost_contact.unwrap_or(0);
+            let n = same_infos.len() as f64;
+            let phi = same_infos
+                .iter()
+                .map(|i| i.phi.get(lost).copied().unwrap_or(0.0))
+                .sum::<f64>()
+                / n;
+            let std = same_infos
+                .iter()
+                .map(|i| i.phi_std.get(lost).copied().unwrap_or(f64::INFINITY))
+                .sum::<f64>()
+                / n;
+            if phi > (0.1 * mean_f).max(eng.cfg.min_contact_force) && phi > 3.0 * std {
+                c.stat = f64::INFINITY;
+            }
         }
     }
     let alpha = eng.cfg.snis_alpha;
