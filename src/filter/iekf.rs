@@ -296,78 +296,6 @@ impl<'a> Stacked<'a> {
     }
 }
 
-/// Null-space basis `T` of `C`, the minimum-norm step `δp` with `C δp = −c`, and the
-/// rank of `C`.
-fn null_space(
-    c: &DMatrix<f64>,
-    cval: &DVector<f64>,
-    tol: f64,
-) -> (DMatrix<f64>, DVector<f64>, usize) {
-    let (t, dp, rank, _) = null_space_pinv(c, cval, tol);
-    (t, dp, rank)
-}
-
-/// [`null_space`] plus the pseudo-inverse `C⁺` (n × m).
-fn null_space_pinv(
-    c: &DMatrix<f64>,
-    cval: &DVector<f64>,
-    tol: f64,
-) -> (DMatrix<f64>, DVector<f64>, usize, DMatrix<f64>) {
-    let n = c.ncols();
-    let m = c.nrows();
-    if m == 0 {
-        return (
-            DMatrix::identity(n, n),
-            DVector::zeros(n),
-            0,
-            DMatrix::zeros(n, 0),
-        );
-    }
-    // SVD of C padded with zero rows to at least n rows, so that Vᵀ is complete.
-    let rows = c.nrows().max(n);
-    let mut cp = DMatrix::zeros(rows, n);
-    cp.view_mut((0, 0), (c.nrows(), n)).copy_from(c);
-    let mut cv = DVector::zeros(rows);
-    cv.rows_mut(0, c.nrows()).copy_from(cval);
-    let svd = cp.svd(true, true);
-    let (u, vt) = match (svd.u, svd.v_t) {
-        (Some(u), Some(vt)) => (u, vt),
-        _ => {
-            return (
-                DMatrix::identity(n, n),
-                DVector::zeros(n),
-                0,
-                DMatrix::zeros(n, m),
-            )
-        }
-    };
-    let smax = svd.singular_values.max();
-    let thr = (smax * tol).max(1e-300);
-    let mut free = Vec::new();
-    let mut dp = DVector::zeros(n);
-    let mut pinv = DMatrix::zeros(n, m);
-    for i in 0..vt.nrows() {
-        let s = if i < svd.singular_values.len() {
-            svd.singular_values[i]
-        } else {
-            0.0
-        };
-        let v = vt.row(i).transpose();
-        if s > thr {
-            dp -= &v * (u.column(i).dot(&cv) / s);
-            pinv += &v * u.column(i).rows(0, m).transpose() / s;
-        } else {
-            free.push(i);
-        }
-    }
-    let mut t = DMatrix::zeros(n, free.len());
-    for (k, &i) in free.iter().enumerate() {
-        t.column_mut(k).copy_from(&vt.row(i).transpose());
-    }
-    let rank = n - free.len();
-    (t, dp, rank, pinv)
-}
-
 /// Solutions `M⁺ b` with a symmetric positive semi-definite matrix `M`: by Cholesky
 /// where it is well conditioned (the usual case once redundant constraint rows are
 /// left out), else by the eigen pseudo-inverse (eigenvalues below `tol` times the
@@ -415,10 +343,11 @@ fn pinv_sym(m: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
-/// A maximal set of linearly independent rows of `c` (greedy Gram–Schmidt in row
-/// order; a row is dependent when less than `tol` of its norm, relative to the
-/// largest row norm, is outside the span of the rows kept before it).
-fn independent_rows(c: &DMatrix<f64>, tol: f64) -> Vec<usize> {
+/// A maximal set of linearly independent rows of `c` and an orthonormal basis of
+/// their span (Gram–Schmidt in row order, orthogonalised twice; a row is dependent
+/// when less than `tol` of the largest row norm is outside the span of the rows kept
+/// before it).
+fn row_basis(c: &DMatrix<f64>, tol: f64) -> (Vec<usize>, Vec<DVector<f64>>) {
     let scale = (0..c.nrows())
         .map(|i| c.row(i).norm())
         .fold(0.0_f64, f64::max);
@@ -426,26 +355,67 @@ fn independent_rows(c: &DMatrix<f64>, tol: f64) -> Vec<usize> {
     let mut keep = Vec::new();
     for i in 0..c.nrows() {
         let mut r = c.row(i).transpose();
-        for _ in 0..2 {
-            for b in &basis {
-                let d = b.dot(&r);
-                r -= b * d;
-            }
-        }
+        orthogonalise(&mut r, &basis);
         let n = r.norm();
         if n > tol * scale && n > 0.0 {
             basis.push(r / n);
             keep.push(i);
         }
     }
-    keep
+    (keep, basis)
+}
+
+/// `r` minus its projection on the orthonormal `basis` (twice, for stability).
+fn orthogonalise(r: &mut DVector<f64>, basis: &[DVector<f64>]) {
+    for _ in 0..2 {
+        for b in basis {
+            let d = b.dot(r);
+            r.axpy(-d, b, 1.0);
+        }
+    }
+}
+
+/// The rows of [`row_basis`].
+fn independent_rows(c: &DMatrix<f64>, tol: f64) -> Vec<usize> {
+    row_basis(c, tol).0
+}
+
+/// Orthonormal basis `T` (n × (n − rank)) of the null space of `C`: the orthogonal
+/// complement of the row basis, completed from the coordinate axes.
+fn null_basis(c: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
+    let n = c.ncols();
+    let (_, mut basis) = row_basis(c, tol);
+    let rank = basis.len();
+    let mut free: Vec<DVector<f64>> = Vec::new();
+    // Axes well outside the span first; the second pass takes any remainder.
+    for threshold in [0.1, 1e-8] {
+        for j in 0..n {
+            if rank + free.len() == n {
+                break;
+            }
+            let mut v = DVector::zeros(n);
+            v[j] = 1.0;
+            orthogonalise(&mut v, &basis);
+            let nv = v.norm();
+            if nv > threshold {
+                let v = v / nv;
+                basis.push(v.clone());
+                free.push(v);
+            }
+        }
+    }
+    let mut t = DMatrix::zeros(n, free.len());
+    for (k, v) in free.iter().enumerate() {
+        t.column_mut(k).copy_from(v);
+    }
+    t
 }
 
 /// Rank of the Jacobian of a constraint set at `x`.
 pub fn constraint_rank(sets: &[&dyn Constraints], x: &DVector<f64>, tol: f64) -> usize {
     let mut st = Stacked::new(sets.to_vec(), x.len());
-    let (cv, c) = st.eval(x.as_slice());
-    null_space(&c, &cv, tol).2
+    let (_, c) = st.eval(x.as_slice());
+    row_basis(&c, tol).0.len()
 }
 
 /// A constrained minimum: point, tangent basis, Gauss–Newton Hessian, objective,
@@ -615,7 +585,7 @@ fn minimise(
     let (cv, cm) = st.eval(x.as_slice());
     // The rows left out must hold with the others (they do where they were redundant).
     converged &= cv.amax() < 1e-8;
-    let (t, _, _) = null_space(&cm, &cv, cfg.rank_tol);
+    let t = null_basis(&cm, cfg.rank_tol);
     Ok(Minimum {
         x,
         t,
