@@ -479,6 +479,9 @@ fn minimise(
         if cv.amax() < 1e-12 {
             break;
         }
+        // On independent rows (see below), so that C Cᵀ is positive definite.
+        let rows = independent_rows(&cm, cfg.rank_tol);
+        let (cv, cm) = (cv.select_rows(&rows), cm.select_rows(&rows));
         let y = &x - cm.transpose() * SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
         if !y.iter().all(|v| v.is_finite()) {
             break;
