@@ -498,6 +498,20 @@ impl<'a> Engine<'a> {
         }
     }
 
+    /// [`Engine::evaluate`] of each (start key, constraint set), in parallel; the
+    /// results in the order of `jobs`.
+    fn evaluate_all(
+        &self,
+        cf: &Cf,
+        info: &Information,
+        jobs: &[(Option<String>, Vec<&Instance>)],
+    ) -> Vec<Result<Projection, FilterError>> {
+        use rayon::prelude::*;
+        jobs.par_iter()
+            .map(|(key, cons)| self.evaluate(cf, info, cons, key.as_deref()))
+            .collect()
+    }
+
     /// Steps 4–5: compare the primitive models proposed after the transition into this
     /// CF (Table I, TR_i) and, on top of each, the template's reduction hypotheses
     /// (F_i, plus "no extra hypothesis"); keep the most plausible pair and record a
@@ -537,13 +551,19 @@ impl<'a> Engine<'a> {
         // the reductions on top of those only.
         if prims.len() > 2 {
             let mut scored: Vec<(f64, usize)> = Vec::new();
-            for (j, prim) in prims.iter().enumerate() {
-                let mut cons: Vec<&Instance> = base.iter().collect();
-                if let Some((_, inst)) = prim {
-                    cons.push(inst);
-                }
-                let key = prim.as_ref().map(|(_, inst)| inst.name.clone());
-                if let Ok(p) = self.evaluate(cf, &info, &cons, key.as_deref()) {
+            let jobs: Vec<(Option<String>, Vec<&Instance>)> = prims
+                .iter()
+                .map(|prim| {
+                    let mut cons: Vec<&Instance> = base.iter().collect();
+                    if let Some((_, inst)) = prim {
+                        cons.push(inst);
+                    }
+                    (prim.as_ref().map(|(_, inst)| inst.name.clone()), cons)
+                })
+                .collect();
+            let results = self.evaluate_all(cf, &info, &jobs);
+            for (j, ((key, _), res)) in jobs.into_iter().zip(results).enumerate() {
+                if let Ok(p) = res {
                     if let Some(k) = key {
                         evidence.insert(k.clone(), p.log_evidence);
                         starts.push((k, p.x.clone()));
@@ -560,14 +580,18 @@ impl<'a> Engine<'a> {
                 k
             });
         }
+        // Every (primitive, reduction) pair to compare, in a fixed order; their
+        // projections are independent and run in parallel, and are consumed in this
+        // order, so the outcome does not depend on the thread count.
+        let mut jobs: Vec<(Option<String>, Vec<&Instance>)> = Vec::new();
+        let mut meta: Vec<(usize, Option<usize>)> = Vec::new();
+        let mut red_sets: Vec<Vec<Option<(Selected, Instance)>>> = Vec::new();
         for prim in &prims {
             let mut m = bm.clone();
             let mut c = bc.clone();
-            let mut cons: Vec<&Instance> = base.iter().collect();
             if let Some((_, inst)) = prim {
                 m.extend(inst.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
                 c.extend(creates_of(inst));
-                cons.push(inst);
             }
             let ctx = self.context_with(cf, &identity, &m, &c);
             let mut reds: Vec<Option<(Selected, Instance)>> = vec![None];
@@ -591,8 +615,17 @@ impl<'a> Engine<'a> {
             if has_empty {
                 reds.remove(0);
             }
+            red_sets.push(reds);
+        }
+        for (pi, (prim, reds)) in prims.iter().zip(&red_sets).enumerate() {
+            let mut m = bm.clone();
+            let mut cons: Vec<&Instance> = base.iter().collect();
+            if let Some((_, inst)) = prim {
+                m.extend(inst.merges.iter().map(|x| (x.from.clone(), x.into.clone())));
+                cons.push(inst);
+            }
             let prim_name = prim.as_ref().map(|p| p.1.name.clone());
-            for red in &reds {
+            for (ri, red) in reds.iter().enumerate() {
                 let mut all = cons.clone();
                 let mut mm = m.clone();
                 if let Some((_, inst)) = red {
@@ -613,18 +646,26 @@ impl<'a> Engine<'a> {
                     (Some(pn), false) => pn.clone(),
                     (None, _) => red_name.clone(),
                 };
-                let Ok(p) = self.evaluate(cf, &info, &all, Some(&key)) else {
-                    continue;
-                };
-                starts.push((key.clone(), p.x.clone()));
-                evidence.insert(key, p.log_evidence);
-                if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
-                    let choice: Choice = (
-                        prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
-                        red.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
-                    );
-                    best = Some((p.log_evidence, choice, p));
-                }
+                jobs.push((Some(key), all));
+                meta.push((pi, Some(ri)));
+            }
+        }
+        let results = self.evaluate_all(cf, &info, &jobs);
+        for (((key, _), (pi, ri)), res) in jobs.into_iter().zip(meta).zip(results) {
+            let Ok(p) = res else {
+                continue;
+            };
+            let key = key.unwrap_or_default();
+            let prim = &prims[pi];
+            let red = ri.and_then(|ri| red_sets[pi][ri].as_ref());
+            starts.push((key.clone(), p.x.clone()));
+            evidence.insert(key, p.log_evidence);
+            if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+                let choice: Choice = (
+                    prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
+                    red.map(|(s, i)| (s.clone(), i.name.clone())),
+                );
+                best = Some((p.log_evidence, choice, p));
             }
         }
         cf.starts.extend(starts);
@@ -1279,8 +1320,9 @@ fn decide(
             }
         }
     };
-    for c in cands.iter_mut() {
-        run_buffer(c);
+    {
+        use rayon::prelude::*;
+        cands.par_iter_mut().for_each(run_buffer);
     }
     // Gains: a second pass over the window from the snapshot, with the new contact's
     // prior mean and every linearisation point at the first pass' IEKF estimate, so
