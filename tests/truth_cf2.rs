@@ -19,7 +19,9 @@
 //! log B(e-f : same contact) ≈ −7.5 on seeds 0–4).
 
 use nalgebra::{DVector, Vector3};
-use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::iekf::{
+    project, project_with_prior, CfLift, Information, Normalisation, ProjectionConfig,
+};
 use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
 use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
@@ -147,6 +149,23 @@ fn edge_face_beats_independent_and_same_vertex_in_cf2() {
             p
         };
         let ef = ev(&edge_face());
+        // The prior normaliser depends on the prior and the constraints only: passed
+        // back (as the engine caches it) the evidence is unchanged, and it is used.
+        let again = |pn: f64| {
+            project_with_prior(
+                &info,
+                &lift,
+                &norm,
+                &[&edge_face()],
+                &free.x,
+                &cfgp,
+                Some(pn),
+            )
+            .expect("projection")
+            .log_evidence
+        };
+        assert!((again(ef.prior_normaliser) - ef.log_evidence).abs() < 1e-6);
+        assert!((again(ef.prior_normaliser + 1.0) - ef.log_evidence - 1.0).abs() < 1e-6);
         let sv = ev(&same_vertex());
         let sc = ev(&same_contact());
         assert!(free.converged);

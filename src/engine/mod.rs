@@ -30,9 +30,12 @@ use crate::compile::{CompiledHypothesis, CompiledLibrary};
 use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
 use crate::filter::consistency::{Snis, TransientDetector};
 use crate::filter::iekf::{
-    project, unlift, CfLift, Information, Normalisation, Projection, ProjectionConfig,
+    project, project_with_prior, unlift, CfLift, Information, Normalisation, Projection,
+    ProjectionConfig,
 };
-use crate::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
+use crate::filter::nmskf::{
+    default_prior_cov, relinearise_due, LiftedPosterior, Nmskf, NmskfConfig,
+};
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
 use crate::library::{HypRef, TemplateId, TransitionId, TransitionKind};
@@ -207,7 +210,12 @@ struct Cf {
     last: Option<Projection>,
     /// Each compared model's last projection (by its evidence key): the start of its
     /// next projection, a few iterations away when the data have moved little.
-    starts: BTreeMap<String, DVector<f64>>,
+    starts: std::sync::Arc<BTreeMap<String, DVector<f64>>>,
+    /// Each compared model's prior normaliser, with a fingerprint of the prior it
+    /// was computed under ([`Projection::prior_normaliser`]).
+    priors: std::sync::Arc<BTreeMap<String, (u64, f64)>>,
+    /// Evidence key of the selected model (its entry in `starts` and `priors`).
+    selected_key: Option<String>,
     /// The transition that led into this CF (its proposals are the primitive models).
     origin: Option<TransitionId>,
     /// True once the first selection was made.
@@ -237,6 +245,18 @@ struct CfRecord {
 enum Label {
     Cf(usize),
     Transient,
+}
+
+/// A fingerprint of the IEKF prior (mean and covariance, bit for bit): a cached prior
+/// normaliser is reused only under the prior it was computed for.
+fn prior_fingerprint(info: &Information) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    info.prior_x.len().hash(&mut h);
+    for v in info.prior_x.iter().chain(info.prior_px.iter()) {
+        v.to_bits().hash(&mut h);
+    }
+    h.finish()
 }
 
 /// Name of the "no extra hypothesis" option compared with every reduction set.
@@ -452,6 +472,7 @@ impl<'a> Engine<'a> {
     fn evaluate(
         &self,
         cf: &Cf,
+        post_lin: &LiftedPosterior,
         info: &Information,
         cons: &[&Instance],
         key: Option<&str>,
@@ -459,12 +480,19 @@ impl<'a> Engine<'a> {
         let kinds = kinds_of(self.lib, cf.template);
         let lift = CfLift::new(&kinds);
         let norm = Normalisation::new(&kinds);
-        let post_lin = cf.nmskf.posterior();
         let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
+        // The prior normaliser depends on the prior and the constraints only.
+        let fp = prior_fingerprint(info);
+        let pn = key
+            .and_then(|k| cf.priors.get(k))
+            .and_then(|&(f, v)| (f == fp).then_some(v));
+        let project = |x0: &DVector<f64>| {
+            project_with_prior(info, &lift, &norm, &refs, x0, &self.cfg.projection, pn)
+        };
         // This model's own last projection first.
         if let Some(x0) = key.and_then(|k| cf.starts.get(k)) {
             if x0.len() == post_lin.lin.len() {
-                if let Ok(p) = project(info, &lift, &norm, &refs, x0, &self.cfg.projection) {
+                if let Ok(p) = project(x0) {
                     if p.converged {
                         return Ok(p);
                     }
@@ -477,13 +505,13 @@ impl<'a> Engine<'a> {
             Some(p) if p.x.len() == post_lin.lin.len() => p.x.clone(),
             _ => post_lin.lin.clone(),
         };
-        let first = project(info, &lift, &norm, &refs, &x_init, &self.cfg.projection);
+        let first = project(&x_init);
         // A second start from the unlifted NMSKF mean guards against a stale start.
         let alt = unlift(&kinds, &post_lin.mu, &post_lin.lin);
         match first {
             Ok(p) if p.converged => Ok(p),
             _ => {
-                let second = project(info, &lift, &norm, &refs, &alt, &self.cfg.projection);
+                let second = project(&alt);
                 match (first, second) {
                     (Ok(a), Ok(b)) => Ok(if b.log_evidence > a.log_evidence {
                         b
@@ -503,12 +531,13 @@ impl<'a> Engine<'a> {
     fn evaluate_all(
         &self,
         cf: &Cf,
+        post: &LiftedPosterior,
         info: &Information,
         jobs: &[(Option<String>, Vec<&Instance>)],
     ) -> Vec<Result<Projection, FilterError>> {
         use rayon::prelude::*;
         jobs.par_iter()
-            .map(|(key, cons)| self.evaluate(cf, info, cons, key.as_deref()))
+            .map(|(key, cons)| self.evaluate(cf, post, info, cons, key.as_deref()))
             .collect()
     }
 
@@ -544,9 +573,9 @@ impl<'a> Engine<'a> {
             _ => prims.push(None),
         }
         let mut evidence = BTreeMap::new();
-        let mut starts: Vec<(String, DVector<f64>)> = Vec::new();
+        let mut starts: Vec<(String, DVector<f64>, f64)> = Vec::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
-        let mut best: Option<(f64, Choice, Projection)> = None;
+        let mut best: Option<(f64, Choice, Projection, String)> = None;
         // Keep the two most plausible primitive models (without reduction) and compare
         // the reductions on top of those only.
         if prims.len() > 2 {
@@ -561,12 +590,12 @@ impl<'a> Engine<'a> {
                     (prim.as_ref().map(|(_, inst)| inst.name.clone()), cons)
                 })
                 .collect();
-            let results = self.evaluate_all(cf, &info, &jobs);
+            let results = self.evaluate_all(cf, &post, &info, &jobs);
             for (j, ((key, _), res)) in jobs.into_iter().zip(results).enumerate() {
                 if let Ok(p) = res {
                     if let Some(k) = key {
                         evidence.insert(k.clone(), p.log_evidence);
-                        starts.push((k, p.x.clone()));
+                        starts.push((k, p.x.clone(), p.prior_normaliser));
                     }
                     scored.push((p.log_evidence, j));
                 }
@@ -650,7 +679,7 @@ impl<'a> Engine<'a> {
                 meta.push((pi, Some(ri)));
             }
         }
-        let results = self.evaluate_all(cf, &info, &jobs);
+        let results = self.evaluate_all(cf, &post, &info, &jobs);
         for (((key, _), (pi, ri)), res) in jobs.into_iter().zip(meta).zip(results) {
             let Ok(p) = res else {
                 continue;
@@ -658,18 +687,29 @@ impl<'a> Engine<'a> {
             let key = key.unwrap_or_default();
             let prim = &prims[pi];
             let red = ri.and_then(|ri| red_sets[pi][ri].as_ref());
-            starts.push((key.clone(), p.x.clone()));
-            evidence.insert(key, p.log_evidence);
+            starts.push((key.clone(), p.x.clone(), p.prior_normaliser));
+            evidence.insert(key.clone(), p.log_evidence);
             if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
                     red.map(|(s, i)| (s.clone(), i.name.clone())),
                 );
-                best = Some((p.log_evidence, choice, p));
+                best = Some((p.log_evidence, choice, p, key));
             }
         }
-        cf.starts.extend(starts);
-        if let Some((_, (prim, red), proj)) = best {
+        let fp = prior_fingerprint(&info);
+        let (st, pr) = (
+            std::sync::Arc::make_mut(&mut cf.starts),
+            std::sync::Arc::make_mut(&mut cf.priors),
+        );
+        for (k, x, pn) in starts {
+            pr.insert(k.clone(), (fp, pn));
+            st.insert(k, x);
+        }
+        if let Some((_, _, _, key)) = &best {
+            cf.selected_key = Some(key.clone());
+        }
+        if let Some((_, (prim, red), proj, _)) = best {
             let old = (
                 cf.primitive.as_ref().map(|r| r.1.clone()),
                 cf.reduction.as_ref().map(|r| r.1.clone()),
@@ -755,7 +795,14 @@ impl<'a> Engine<'a> {
             }
         }
         let cons: Vec<&Instance> = base.iter().chain(extra.iter()).collect();
-        if let Ok(p) = self.evaluate(cf, &info, &cons, None) {
+        let key = cf.selected_key.clone();
+        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, key.as_deref()) {
+            if let Some(k) = key {
+                let fp = prior_fingerprint(&info);
+                std::sync::Arc::make_mut(&mut cf.priors)
+                    .insert(k.clone(), (fp, p.prior_normaliser));
+                std::sync::Arc::make_mut(&mut cf.starts).insert(k, p.x.clone());
+            }
             self.relinearise(cf, &p);
             cf.last = Some(p);
         }
@@ -956,7 +1003,9 @@ pub fn run(
         evidence: BTreeMap::new(),
         n_params: 0,
         last: None,
-        starts: BTreeMap::new(),
+        starts: Default::default(),
+        priors: Default::default(),
+        selected_key: None,
         origin: None,
         decided: false,
     };
@@ -1601,7 +1650,9 @@ fn transform(
         evidence: BTreeMap::new(),
         n_params: to_t.n_params,
         last: None,
-        starts: BTreeMap::new(),
+        starts: Default::default(),
+        priors: Default::default(),
+        selected_key: None,
         origin: Some(tid),
         decided: false,
     }))

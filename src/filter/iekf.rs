@@ -184,10 +184,19 @@ impl Information {
         let (p0i, ld0) = spd_inverse_logdet(&post.prior_p, "NMSKF prior covariance")?;
         let lam = &pi - &p0i;
         let lam = (&lam + lam.transpose()) * 0.5;
-        let eig = SymmetricEigen::new(lam);
-        let vals = eig.eigenvalues.map(|v| v.max(0.0));
-        let lambda =
-            &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+        // Clamped to positive semi-definite where round-off (in directions the data
+        // leave unobserved) makes it indefinite: a Cholesky factorisation of Λ + δI,
+        // δ at round-off level, proves it is not (the usual case, far cheaper than
+        // the eigendecomposition that clamps).
+        let delta = 1e-12 * lam.diagonal().amax().max(1e-300);
+        let shifted = &lam + DMatrix::identity(lam.nrows(), lam.ncols()) * delta;
+        let lambda = if shifted.cholesky().is_some() {
+            lam
+        } else {
+            let eig = SymmetricEigen::new(lam);
+            let vals = eig.eigenvalues.map(|v| v.max(0.0));
+            &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose()
+        };
         let eta = &pi * &post.mu - &p0i * &post.prior_mu;
         let c0 = -0.5 * post.mu.dot(&(&pi * &post.mu))
             + 0.5 * post.prior_mu.dot(&(&p0i * &post.prior_mu))
@@ -249,6 +258,11 @@ pub struct Projection {
     pub n_params: usize,
     /// Dimension of the constraint manifold (all constraints).
     pub dof: usize,
+    /// The prior normaliser on the model's manifold, `F₀(x_m) + ½ log det(T_mᵀP₀⁻¹T_m)`
+    /// of eq. 29: it depends on the prior and the constraints only, so a caller that
+    /// projects the same model again under the same prior can pass it back
+    /// ([`project_with_prior`]).
+    pub prior_normaliser: f64,
 }
 
 struct Stacked<'a> {
@@ -627,6 +641,21 @@ pub fn project(
     x_init: &DVector<f64>,
     cfg: &ProjectionConfig,
 ) -> Result<Projection, FilterError> {
+    project_with_prior(info, lift, normalisation, reduction, x_init, cfg, None)
+}
+
+/// [`project`] with the prior normaliser of an earlier projection of the same model
+/// under the same prior ([`Projection::prior_normaliser`]), which saves its
+/// minimisation; `None` computes it.
+pub fn project_with_prior(
+    info: &Information,
+    lift: &dyn Lift,
+    normalisation: &dyn Constraints,
+    reduction: &[&dyn Constraints],
+    x_init: &DVector<f64>,
+    cfg: &ProjectionConfig,
+    prior_normaliser: Option<f64>,
+) -> Result<Projection, FilterError> {
     let nx = lift.n_x();
     if nx == 0 {
         return Ok(Projection {
@@ -637,6 +666,7 @@ pub fn project(
             converged: true,
             n_params: 0,
             dof: 0,
+            prior_normaliser: 0.0,
         });
     }
     if x_init.len() != nx || info.prior_x.len() != nx {
@@ -673,11 +703,16 @@ pub fn project(
         };
     let cov = (&cov + cov.transpose()) * 0.5;
     // Prior normaliser on the manifold.
-    let prior_min = minimise(info, lift, false, &mut st, &info.prior_x, cfg)?;
-    let a0 = prior_min.t.transpose() * &prior_min.hess * &prior_min.t;
-    let f0 = prior_min.f;
-    let ld_a0 = log_det_spd(&a0, "prior information on the constraint manifold")?;
-    let log_evidence = info.log_evidence + info.c0 - f - 0.5 * ld_a + f0 + 0.5 * ld_a0;
+    let prior_normaliser = match prior_normaliser {
+        Some(v) => v,
+        None => {
+            let prior_min = minimise(info, lift, false, &mut st, &info.prior_x, cfg)?;
+            let a0 = prior_min.t.transpose() * &prior_min.hess * &prior_min.t;
+            let ld_a0 = log_det_spd(&a0, "prior information on the constraint manifold")?;
+            prior_min.f + 0.5 * ld_a0
+        }
+    };
+    let log_evidence = info.log_evidence + info.c0 - f - 0.5 * ld_a + prior_normaliser;
     let n_params = nx - constraint_rank(reduction, &x, cfg.rank_tol);
     if !log_evidence.is_finite() {
         return Err(FilterError::NonFinite {
@@ -692,6 +727,7 @@ pub fn project(
         converged,
         n_params,
         dof: t.ncols(),
+        prior_normaliser,
     })
 }
 
