@@ -540,21 +540,27 @@ fn minimise(
         } else {
             (-hc.solve(&grad), DVector::zeros(0))
         };
-        let cct = SymSolve::new(&(&cm * cm.transpose()), 1e-12);
         // Newton decrement: the predicted decrease of F in nats (scale-free).
         let decrement = -grad.dot(&delta);
         // Step, then restore feasibility with minimum-norm corrections (second-order
         // correction), and backtrack only if the objective got worse on the manifold.
         let violation = cv.amax();
-        // Restoration steps reuse this iteration's factorisation of C Cᵀ (a chord method),
-        // so they cost a constraint evaluation and a solve instead of a decomposition.
+        // Restoration: minimum-norm Newton steps back onto the manifold, with the
+        // Jacobian at the restored point (the evaluation computes it anyway); a chord
+        // method with this iteration's C converged too slowly after long steps along
+        // curved constraints, and the merit then rejected them.
         let restore = |mut y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
-            for _ in 0..4 {
-                let (cvy, _) = st.eval_rows(y.as_slice(), &keep);
+            for _ in 0..6 {
+                let (cvy, cmy) = st.eval_rows(y.as_slice(), &keep);
                 if cvy.amax() < 1e-13 {
                     break;
                 }
-                y -= cm.transpose() * cct.solve(&cvy);
+                let z = SymSolve::new(&(&cmy * cmy.transpose()), 1e-12).solve(&cvy);
+                let next = &y - cmy.transpose() * z;
+                if !next.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                y = next;
             }
             y
         };
