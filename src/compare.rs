@@ -312,48 +312,73 @@ pub fn fig5_rows(model: &ModelReport, truth: &Truth) -> Vec<Fig5Row> {
     rows
 }
 
-/// How one true transition was seen: the first segment boundary of the model at or
-/// after it (before the next true transition), and the first contact segment in that
-/// window with as many contacts as the truth (the CF recognised).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TransitionSeen {
-    /// First sample of the new true contact set.
-    pub truth: usize,
-    /// First model boundary in `[truth, next true transition)`.
-    pub detected: Option<usize>,
-    /// First contact segment in that window with the true number of contacts.
-    pub recognised: Option<usize>,
+/// The model's CF changes against the true transitions.
+///
+/// A model transition is the start of a run of segments with the same formation
+/// and contacts (transient segments in between do not break a run). A true
+/// transition at `t` is *recognised* by the first model transition that starts in
+/// `[t − before, next true transition − before)` with as many contacts as the truth
+/// (`before` allows for the SNIS window the engine rolls back). Every other model
+/// transition is *spurious*: a CF change that did not happen.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TransitionsSeen {
+    /// Per true transition: its first sample and the recognising model transition.
+    pub transitions: Vec<(usize, Option<usize>)>,
+    /// Starts of the model transitions that match no true one.
+    pub spurious: Vec<usize>,
 }
 
-/// [`TransitionSeen`] for every true transition.
-pub fn transitions_seen(model: &ModelReport, truth: &Truth) -> Vec<TransitionSeen> {
+/// [`TransitionsSeen`] of a model.
+pub fn transitions_seen(model: &ModelReport, truth: &Truth, before: usize) -> TransitionsSeen {
+    // Runs of the same CF, transients skipped.
+    let mut runs: Vec<(usize, &SegmentReport)> = Vec::new();
+    for s in model
+        .segments
+        .iter()
+        .filter(|s| s.kind != EstKind::Transient)
+    {
+        let same = runs.last().is_some_and(|(_, r)| {
+            r.formation == s.formation && r.contacts == s.contacts && r.kind == s.kind
+        });
+        if !same {
+            runs.push((s.start, s));
+        }
+    }
     let trans = truth.transitions();
-    trans
+    let mut used = vec![false; runs.len()];
+    let transitions = trans
         .iter()
         .enumerate()
         .map(|(i, &t)| {
             let next = trans.get(i + 1).copied().unwrap_or(usize::MAX);
             let n_true = truth.segment_at(t).map(|s| s.contacts.len()).unwrap_or(0);
-            let window = |s: &&SegmentReport| s.start >= t && s.start < next;
-            TransitionSeen {
-                truth: t,
-                detected: model
-                    .segments
-                    .iter()
-                    .skip(1)
-                    .filter(window)
-                    .map(|s| s.start)
-                    .next(),
-                recognised: model
-                    .segments
-                    .iter()
-                    .filter(window)
-                    .find(|s| {
-                        let contact = s.kind == EstKind::Contact || n_true == 0;
-                        contact && s.contacts.len() == n_true
-                    })
-                    .map(|s| s.start),
-            }
+            let lo = t.saturating_sub(before);
+            let hi = next.saturating_sub(before);
+            let hit = runs.iter().enumerate().skip(1).find(|(j, (start, r))| {
+                !used[*j]
+                    && *start >= lo
+                    && *start < hi
+                    && r.contacts.len() == n_true
+                    && (r.kind == EstKind::Contact) == (n_true > 0)
+            });
+            (
+                t,
+                hit.map(|(j, (start, _))| {
+                    used[j] = true;
+                    *start
+                }),
+            )
         })
-        .collect()
+        .collect::<Vec<_>>();
+    let spurious = runs
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(j, _)| !used[*j])
+        .map(|(_, (start, _))| *start)
+        .collect();
+    TransitionsSeen {
+        transitions,
+        spurious,
+    }
 }

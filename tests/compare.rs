@@ -297,17 +297,29 @@ fn fig5_rows_use_the_matched_features() {
 }
 
 #[test]
-fn transitions_seen_reports_detection_and_recognition() {
+fn transitions_seen_matches_cf_changes_and_reports_spurious_ones() {
     let mut s = shuffled();
     // The e-f CF is first mistaken for a loss (no contacts) before being recognised.
     s[4] = seg(208, 230, F, &[]);
     s.insert(5, seg(231, 302, C, &[("q7", "fa"), ("q9", "fa")]));
-    let seen = transitions_seen(&model(s), &truth());
-    let t: Vec<usize> = seen.iter().map(|x| x.truth).collect();
+    let seen = transitions_seen(&model(s.clone()), &truth(), 6);
+    let t: Vec<usize> = seen.transitions.iter().map(|x| x.0).collect();
     assert_eq!(t, [100, 200, 300, 400, 500]);
-    assert_eq!(seen[0].detected, Some(102));
-    assert_eq!(seen[0].recognised, Some(107));
-    assert_eq!(seen[1].detected, Some(202));
-    assert_eq!(seen[1].recognised, Some(231));
-    assert_eq!(seen[4].recognised, Some(508));
+    let r: Vec<Option<usize>> = seen.transitions.iter().map(|x| x.1).collect();
+    assert_eq!(r, [Some(107), Some(231), Some(309), Some(407), Some(508)]);
+    assert_eq!(seen.spurious, [208]);
+    // A CF recognised too late for its window is missed, and its change is spurious;
+    // transient segments inside a CF do not break it.
+    let mut late = shuffled();
+    late[6] = seg(309, 340, C, &[("q7", "fa"), ("q9", "fa")]);
+    late.insert(7, seg(341, 345, T, &[]));
+    late.insert(8, seg(346, 401, C, &[("q7", "fa"), ("q9", "fa")]));
+    late.insert(
+        9,
+        seg(402, 402, C, &[("q3", "fa"), ("q9", "fa"), ("q7", "fa")]),
+    );
+    let seen = transitions_seen(&model(late), &truth(), 6);
+    assert_eq!(seen.transitions[2], (300, None));
+    assert_eq!(seen.transitions[3], (400, Some(407)));
+    assert_eq!(seen.spurious, [402]);
 }

@@ -189,23 +189,29 @@ fn run_inner(a: &DemoArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<
         "\nRecognised contact formations and selected hypotheses (Table I names):"
     );
     s.push_str(&pipeline::segment_table(model));
+    // The engine starts a CF where the SNIS window that detected it began.
+    let seen = compare::transitions_seen(model, &sim.truth, cfg.snis_window);
     let _ = writeln!(
         s,
-        "\nTransitions: true sample, first model boundary after it, first segment with the true number of contacts:"
+        "\nTransitions: true first sample → first recognised CF change with the true number of contacts:"
     );
-    for x in compare::transitions_seen(model, &sim.truth) {
-        let show = |v: Option<usize>| match v {
-            Some(b) => format!("{b:>5} (+{})", b - x.truth),
-            None => format!("{:>5}", "none"),
+    for (t, r) in &seen.transitions {
+        let shown = match r {
+            Some(b) => format!("{b:>5} ({:+})", *b as i64 - *t as i64),
+            None => "missed".to_string(),
         };
-        let _ = writeln!(
-            s,
-            "  {:>5}   detected {}   recognised {}",
-            x.truth,
-            show(x.detected),
-            show(x.recognised)
-        );
+        let _ = writeln!(s, "  {t:>5} → {shown}");
     }
+    let spurious: Vec<String> = seen.spurious.iter().map(|v| v.to_string()).collect();
+    let _ = writeln!(
+        s,
+        "Spurious CF changes (no true transition): {}",
+        if spurious.is_empty() {
+            "none".to_string()
+        } else {
+            spurious.join(", ")
+        }
+    );
     let mut contact_params: Vec<String> = Vec::new();
     let mut last: Option<(&str, &str)> = None;
     for g in model
