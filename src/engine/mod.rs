@@ -9,9 +9,10 @@
 //!    graph allows from the current template — contact gain, contact loss of each EC,
 //!    false alarm — is run from the snapshot over those samples; the consistent candidate
 //!    with the fewest contacts changed wins (false alarm, then loss, then gain), so a
-//!    spurious detection is resolved as "same CF". A gained contact must carry load,
-//!    and a lost one must not: its wrench coordinate in the same-CF run over the
-//!    window must not be clearly positive.
+//!    spurious detection is resolved as "same CF". A gained contact must carry load
+//!    and add a wrench direction the others do not span (a fourth point of a face on
+//!    a face is the same CF), and a lost one must not carry load: its wrench
+//!    coordinate in the same-CF run over the window must not be clearly positive.
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -77,6 +78,10 @@ pub struct EngineConfig {
     pub reevaluate_growth: f64,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
+    /// Smallest share of a gained contact's (whitened) wrench column outside the span
+    /// of the other contacts' columns: below it the gain adds no wrench direction
+    /// (another point of a face already on a face) and is not a new CF.
+    pub min_gain_novelty: f64,
     /// Coulomb friction coefficient `μ` at each contact: friction opposing the sliding
     /// of a contact point in the wrench base, or noise while the direction is unknown
     /// (see [`NmskfConfig::friction`]).
@@ -102,6 +107,7 @@ impl Default for EngineConfig {
             transient_boundary: 0.60,
             decision_window: 20,
             reevaluate_every: 100,
+            min_gain_novelty: 0.05,
             reevaluate_growth: 0.5,
             min_contact_force: 1.0,
             friction: 0.2,
@@ -245,6 +251,44 @@ struct CfRecord {
 enum Label {
     Cf(usize),
     Transient,
+}
+
+/// How much the last EC of a CF adds to the wrench space of the others: the norm of
+/// its wrench base column, whitened by the wrench noise, outside the span of theirs,
+/// relative to its norm (0: a wrench the other contacts already explain, such as a
+/// fourth point of a face on a face; 1: orthogonal to them).
+fn new_wrench_direction(nmskf: &Nmskf, pose: &crate::geometry::Pose, noise: &NoiseModel) -> f64 {
+    let blocks = nmskf.blocks();
+    let Some((new, old)) = blocks.split_last() else {
+        return 1.0;
+    };
+    let w = nalgebra::Vector6::from_fn(|i, _| 1.0 / noise.wrench[(i, i)].sqrt().max(1e-300));
+    let col = |b: &crate::filter::nmskf::Block| {
+        b.kind.model().wrench_base(&b.lin, pose).component_mul(&w)
+    };
+    let mut r = col(new);
+    let norm = r.norm();
+    if norm <= 0.0 || !norm.is_finite() {
+        return 0.0;
+    }
+    let mut basis: Vec<nalgebra::Vector6<f64>> = Vec::new();
+    for b in old {
+        let mut v = col(b);
+        for _ in 0..2 {
+            for e in &basis {
+                v -= e * e.dot(&v);
+            }
+        }
+        if v.norm() > 1e-9 * norm {
+            basis.push(v.normalize());
+        }
+    }
+    for _ in 0..2 {
+        for e in &basis {
+            r -= e * e.dot(&r);
+        }
+    }
+    r.norm() / norm
 }
 
 /// A fingerprint of the IEKF prior (mean and covariance, bit for bit): a cached prior
@@ -1447,6 +1491,15 @@ fn decide(
             .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
             .sum::<f64>()
             / buf.len().max(1) as f64;
+        // ... and add a wrench direction the others do not span: a fourth point of a
+        // face on a face is the same CF (its load split is arbitrary).
+        let pose = buf.last().map(|&ks| samples[ks].pose);
+        let novelty = pose.map_or(1.0, |p| {
+            new_wrench_direction(&c.cf.nmskf, &p, &eng.cfg.filter_noise())
+        });
+        if novelty < eng.cfg.min_gain_novelty {
+            c.stat = f64::INFINITY;
+        }
         if mean_new < (0.1 * mean_f).max(eng.cfg.min_contact_force) {
             c.stat = f64::INFINITY;
         }
@@ -1728,4 +1781,55 @@ fn new_contact_prior(
     let d = n.dot(&s.pose.transform(&p));
     let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);
     Some((x, cov))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose;
+
+    /// A CF of v-f contacts `(vertex, face normal, offset)` at their true geometry.
+    fn cf(contacts: &[([f64; 3], [f64; 3], f64)]) -> Nmskf {
+        let noise = NoiseModel::paper_sensor();
+        let mut f = Nmskf::new(NmskfConfig::new(noise)).expect("NMSKF");
+        let cov = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+        for (p, n, d) in contacts {
+            let x = DVector::from_row_slice(&[p[0], p[1], p[2], n[0], n[1], n[2], *d]);
+            f.add_contact(EcKind::VertexFace, &x, &cov)
+                .expect("contact");
+        }
+        f
+    }
+
+    #[test]
+    fn a_fourth_point_of_a_face_on_a_face_adds_no_wrench_direction() {
+        let noise = NoiseModel::paper_sensor();
+        let pose = Pose::identity();
+        let floor = [0.0, 0.0, 1.0];
+        let wall = [-1.0, 0.0, 0.0];
+        let square = [
+            [0.125, 0.125, 0.3],
+            [-0.125, 0.125, 0.3],
+            [-0.125, -0.125, 0.3],
+            [0.125, -0.125, 0.3],
+        ];
+        let on = |p: [f64; 3], n: [f64; 3]| (p, n, n[0] * p[0] + n[1] * p[1] + n[2] * p[2]);
+        let three: Vec<_> = square[..3].iter().map(|&p| on(p, floor)).collect();
+        // The fourth corner of the face on the floor: in the span of the three.
+        let mut four = three.clone();
+        four.push(on(square[3], floor));
+        let v = new_wrench_direction(&cf(&four), &pose, &noise);
+        assert!(v < 1e-9, "fourth coplanar point: {v}");
+        // A second point of an edge, a third point off the edge, a wall contact: new.
+        let edge = new_wrench_direction(&cf(&three[..2]), &pose, &noise);
+        let face = new_wrench_direction(&cf(&three), &pose, &noise);
+        let mut wall4 = three.clone();
+        wall4.push(on([0.125, 0.125, 0.05], wall));
+        let w = new_wrench_direction(&cf(&wall4), &pose, &noise);
+        for (what, v) in [("edge", edge), ("face", face), ("wall", w)] {
+            assert!(v > 0.2, "{what}: {v}");
+        }
+        // The first contact is always new.
+        assert_eq!(new_wrench_direction(&cf(&three[..1]), &pose, &noise), 1.0);
+    }
 }
