@@ -245,6 +245,7 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
         }
         let f0 = t.fires;
         let mut segmax: f64 = 0.0;
+        let mut fired_at: Vec<usize> = Vec::new();
         for idx in seg.start..=seg.end {
             let u = f.update(&sim.samples[idx]).expect("update");
             let v = snis.push(u.nis, u.n_h);
@@ -259,6 +260,7 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
             t.tested += 1;
             if v.fired {
                 t.fires += 1;
+                fired_at.push(idx);
             }
             let ratio = v.snis / v.boundary;
             if snis.len() == M && ratio > t.worst_ratio && since >= M {
@@ -283,13 +285,19 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
             }
         }
         if verbose() {
+            let at: Vec<String> = fired_at.iter().take(8).map(|k| k.to_string()).collect();
             println!(
-                "{name} seed {seed} {} [{}..{}]: {} fires, max ratio {:.2}",
+                "{name} seed {seed} {} [{}..{}]: {} fires, max ratio {:.2}{}",
                 seg.formation,
                 seg.start,
                 seg.end,
                 t.fires - f0,
-                segmax
+                segmax,
+                if at.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (at {})", at.join(", "))
+                }
             );
         }
         i = seg.end + 1;
