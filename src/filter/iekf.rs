@@ -512,6 +512,7 @@ fn minimise(
     let mut converged = false;
     let mut iterations = 0;
     let mut rho = 0.0_f64;
+    let mut damping = 0.0_f64;
     for it in 0..cfg.max_iterations {
         iterations = it + 1;
         let (f, grad, hess) = objective(&x, &mut g, &mut jg);
@@ -519,31 +520,32 @@ fn minimise(
         // Constrained Gauss–Newton step through the Schur complement of the KKT
         // system: δ = −H⁻¹(∇F + Cᵀλ), (C H⁻¹ Cᵀ) λ = c − C H⁻¹ ∇F, with a
         // pseudo-inverse so that redundant constraints (e.g. f2 = f1 with both
-        // normalisations) are harmless.
-        let hc = hess
-            .clone()
-            .cholesky()
-            .ok_or(FilterError::NotPositiveDefinite {
+        // normalisations) are harmless. `damping` μ adds μ diag(H) (Levenberg–
+        // Marquardt).
+        let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>), FilterError> {
+            let mut h = hess.clone();
+            if damping > 0.0 {
+                for i in 0..nx {
+                    h[(i, i)] *= 1.0 + damping;
+                }
+            }
+            let hc = h.cholesky().ok_or(FilterError::NotPositiveDefinite {
                 what: "IEKF information",
                 dim: nx,
             })?;
-        // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
-        let mut lg = grad.clone();
-        hc.l_dirty().solve_lower_triangular_mut(&mut lg);
-        let (delta, multipliers) = if cm.nrows() > 0 {
-            let mut b = cm.transpose();
-            hc.l_dirty().solve_lower_triangular_mut(&mut b);
-            let schur = b.transpose() * &b;
-            let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - b.transpose() * &lg));
-            let delta = -hc.solve(&(&grad + cm.transpose() * &lam));
-            (delta, lam)
-        } else {
-            (-hc.solve(&grad), DVector::zeros(0))
+            // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
+            let mut lg = grad.clone();
+            hc.l_dirty().solve_lower_triangular_mut(&mut lg);
+            Ok(if cm.nrows() > 0 {
+                let mut b = cm.transpose();
+                hc.l_dirty().solve_lower_triangular_mut(&mut b);
+                let schur = b.transpose() * &b;
+                let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - b.transpose() * &lg));
+                (-hc.solve(&(&grad + cm.transpose() * &lam)), lam)
+            } else {
+                (-hc.solve(&grad), DVector::zeros(0))
+            })
         };
-        // Newton decrement: the predicted decrease of F in nats (scale-free).
-        let decrement = -grad.dot(&delta);
-        // Step, then restore feasibility with minimum-norm corrections (second-order
-        // correction), and backtrack only if the objective got worse on the manifold.
         let violation = cv.amax();
         // Restoration: minimum-norm Newton steps back onto the manifold, with the
         // Jacobian at the restored point (the evaluation computes it anyway); a chord
@@ -564,25 +566,49 @@ fn minimise(
             }
             y
         };
-        // Backtrack on the exact-penalty merit F + ρ‖c‖₁ (ρ above the multipliers), so
-        // that an infeasible iterate cannot run away.
-        rho = rho.max(2.0 * multipliers.amax() + 1e-9);
-        let merit = |y: &DVector<f64>, st: &mut Stacked, g: &mut [f64], jg: &mut [f64]| {
-            let (cy, _) = st.eval_rows(y.as_slice(), &keep);
-            value(y, g, jg) + rho * cy.iter().map(|v| v.abs()).sum::<f64>()
-        };
-        let m_ref = f + rho * cv.iter().map(|v| v.abs()).sum::<f64>();
-        let mut step = 1.0;
-        let mut x_new = restore(&x + &delta, st);
+        // The step is accepted on the exact-penalty merit F + ρ‖c‖₁ (ρ above the
+        // multipliers), so that an infeasible iterate cannot run away. A rejected
+        // step raises the damping first: along the curved valleys of the bilinear
+        // lift (a poorly determined vertex position coupled with a well determined
+        // normal) shortening the Gauss–Newton step in every direction alike crawls,
+        // while damping shortens it in the poorly determined directions. Backtracking
+        // along the last step is the fallback.
+        let (mut delta, mut multipliers) = solve(damping)?;
+        // Newton decrement: the predicted decrease of F in nats (scale-free).
+        let decrement = -grad.dot(&delta);
         let mut accepted = false;
-        for _ in 0..20 {
-            let m_new = merit(&x_new, st, &mut g, &mut jg);
-            if m_new.is_finite() && m_new <= m_ref + 1e-9 * (1.0 + m_ref.abs()) {
+        let mut x_new = x.clone();
+        let mut step = 1.0;
+        let m_ref = |rho: f64| f + rho * cv.iter().map(|v| v.abs()).sum::<f64>();
+        for attempt in 0..28 {
+            rho = rho.max(2.0 * multipliers.amax() + 1e-9);
+            let backtracking = attempt >= 8;
+            if backtracking {
+                step *= 0.5;
+            }
+            x_new = restore(&x + &delta * step, st);
+            let (cy, _) = st.eval_rows(x_new.as_slice(), &keep);
+            let m_new =
+                value(&x_new, &mut g, &mut jg) + rho * cy.iter().map(|v| v.abs()).sum::<f64>();
+            let m0 = m_ref(rho);
+            if m_new.is_finite() && m_new <= m0 + 1e-9 * (1.0 + m0.abs()) {
                 accepted = true;
+                if !backtracking {
+                    // A step that the quadratic model predicted well lowers the damping.
+                    let predicted = -grad.dot(&delta) - 0.5 * delta.dot(&(&hess * &delta));
+                    let ratio = (m0 - m_new) / predicted.abs().max(1e-300);
+                    if ratio > 0.75 {
+                        damping = if damping < 1e-9 { 0.0 } else { damping / 3.0 };
+                    }
+                }
                 break;
             }
-            step *= 0.5;
-            x_new = restore(&x + &delta * step, st);
+            if !backtracking {
+                damping = if damping == 0.0 { 1e-4 } else { damping * 4.0 };
+                if attempt < 7 {
+                    (delta, multipliers) = solve(damping)?;
+                }
+            }
         }
         if !accepted {
             // No step decreases the merit: x is a minimum to working precision if the
@@ -597,9 +623,10 @@ fn minimise(
                 what: "IEKF iterate",
             });
         }
-        if decrement.abs() < cfg.tolerance.max(cfg.relative_tolerance * (1.0 + f.abs()))
-            && violation < 1e-10
-        {
+        // (A damped step understates the decrement, by about 1 + μ.)
+        let tol = cfg.tolerance.max(cfg.relative_tolerance * (1.0 + f.abs()));
+        let small = decrement.abs() * (1.0 + damping) < tol;
+        if small && violation < 1e-10 {
             converged = true;
             break;
         }
