@@ -425,6 +425,39 @@ fn null_basis(c: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     t
 }
 
+/// Minimum-norm Newton steps `y ← y − Cᵀ(C Cᵀ)⁻¹ c(y)` onto the constraint manifold,
+/// with the Jacobian at each new point, on the rows `keep` (else on independent rows
+/// selected at each step), until `|c| < tol` or after `steps` steps.
+fn onto_manifold(
+    st: &mut Stacked,
+    mut y: DVector<f64>,
+    keep: Option<&[usize]>,
+    steps: usize,
+    tol: f64,
+    rank_tol: f64,
+) -> DVector<f64> {
+    for _ in 0..steps {
+        let (cv, cm) = match keep {
+            Some(rows) => st.eval_rows(y.as_slice(), rows),
+            None => {
+                let (cv, cm) = st.eval(y.as_slice());
+                let rows = independent_rows(&cm, rank_tol);
+                (cv.select_rows(&rows), cm.select_rows(&rows))
+            }
+        };
+        if cv.amax() < tol {
+            break;
+        }
+        let z = SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
+        let next = &y - cm.transpose() * z;
+        if !next.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        y = next;
+    }
+    y
+}
+
 /// Rank of the Jacobian of a constraint set at `x`.
 pub fn constraint_rank(sets: &[&dyn Constraints], x: &DVector<f64>, tol: f64) -> usize {
     let mut st = Stacked::new(sets.to_vec(), x.len());
@@ -487,21 +520,8 @@ fn minimise(
     };
     // Start on the constraint manifold: Newton steps of minimum norm onto c(x) = 0
     // (a reduced model's start rarely satisfies its constraints, e.g. v4 = v2).
-    let mut x = x_init.clone();
-    for _ in 0..30 {
-        let (cv, cm) = st.eval(x.as_slice());
-        if cv.amax() < 1e-12 {
-            break;
-        }
-        // On independent rows (see below), so that C Cᵀ is positive definite.
-        let rows = independent_rows(&cm, cfg.rank_tol);
-        let (cv, cm) = (cv.select_rows(&rows), cm.select_rows(&rows));
-        let y = &x - cm.transpose() * SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
-        if !y.iter().all(|v| v.is_finite()) {
-            break;
-        }
-        x = y;
-    }
+    // (On independent rows, see below, selected at each step.)
+    let mut x = onto_manifold(st, x_init.clone(), None, 30, 1e-12, cfg.rank_tol);
     // Redundant rows (f2 = f1 together with both normalisations) make C Cᵀ singular;
     // the iteration uses a maximal independent subset of the rows at the start, and
     // the rest hold with them on the manifold.
@@ -551,20 +571,8 @@ fn minimise(
         // Jacobian at the restored point (the evaluation computes it anyway); a chord
         // method with this iteration's C converged too slowly after long steps along
         // curved constraints, and the merit then rejected them.
-        let restore = |mut y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
-            for _ in 0..6 {
-                let (cvy, cmy) = st.eval_rows(y.as_slice(), &keep);
-                if cvy.amax() < 1e-13 {
-                    break;
-                }
-                let z = SymSolve::new(&(&cmy * cmy.transpose()), 1e-12).solve(&cvy);
-                let next = &y - cmy.transpose() * z;
-                if !next.iter().all(|v| v.is_finite()) {
-                    break;
-                }
-                y = next;
-            }
-            y
+        let restore = |y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
+            onto_manifold(st, y, Some(&keep), 6, 1e-13, cfg.rank_tol)
         };
         // The step is accepted on the exact-penalty merit F + ρ‖c‖₁ (ρ above the
         // multipliers), so that an infeasible iterate cannot run away. A rejected
