@@ -1474,6 +1474,11 @@ fn decide(
     // A gained contact must carry load: a new EC whose mean wrench coordinate over
     // the window is below a tenth of the measured force is an artefact (friction, a
     // rank-deficient fit), not a contact.
+    let mean_f: f64 = buf
+        .iter()
+        .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
+        .sum::<f64>()
+        / buf.len().max(1) as f64;
     for c in cands.iter_mut() {
         let Some(t) = c.transition else { continue };
         if lib.transitions[t].transition.kind != TransitionKind::Gain || c.infos.is_empty() {
@@ -1486,11 +1491,6 @@ fn decide(
             .map(|i| i.phi.get(k - 1).copied().unwrap_or(0.0))
             .sum::<f64>()
             / c.infos.len() as f64;
-        let mean_f: f64 = buf
-            .iter()
-            .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
-            .sum::<f64>()
-            / buf.len().max(1) as f64;
         // ... and add a wrench direction the others do not span: a fourth point of a
         // face on a face is the same CF (its load split is arbitrary).
         let pose = buf.last().map(|&ks| samples[ks].pose);
@@ -1510,11 +1510,6 @@ fn decide(
     // share is not observable (σ_φ large) the test does not decide.
     let same_infos = cands[0].infos.clone();
     if !same_infos.is_empty() {
-        let mean_f: f64 = buf
-            .iter()
-            .map(|&ks| samples[ks].wrench.fixed_rows::<3>(0).norm())
-            .sum::<f64>()
-            / buf.len().max(1) as f64;
         for c in cands.iter_mut() {
             let Some(t) = c.transition else { continue };
             let tr = &lib.transitions[t].transition;
