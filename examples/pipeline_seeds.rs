@@ -1,0 +1,115 @@
+//! The automatic pipeline over many seeds of the built-in scenarios, against the
+//! simulator's truth: per run the recognised CF sequence, the true transitions missed
+//! and the spurious CF changes (as `polyfeat demo` reports them, see
+//! [`polyfeat::compare::transitions_seen`]), and the wall time of `engine::run`.
+//!
+//! `cargo run --release --example pipeline_seeds [-- SEEDS]` (default 20). A true
+//! transition counts as found in time when its CF is recognised at most `LATE` samples
+//! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
+//! transient); a clean run finds every transition in time with no spurious change. For
+//! `cube_in_corner` it also counts the runs whose first four transitions are found in
+//! time with the paper's H1 parameter counts (V-B: 7, 8, 10, 15).
+
+use polyfeat::compare::transitions_seen;
+use polyfeat::compile::load_library;
+use polyfeat::engine::report::SegmentKind;
+use polyfeat::engine::{run, EngineConfig};
+use polyfeat::library::LoadOptions;
+use polyfeat::sim::{scenario, simulate};
+use std::path::Path;
+use std::time::Instant;
+
+/// Largest delay (samples) of a transition found in time.
+const LATE: usize = 24;
+
+fn main() {
+    let seeds: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("the shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    for name in ["contact_loss", "cube_in_corner"] {
+        let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
+            (0, 0, 0, 0, 0, 0);
+        let mut times = Vec::new();
+        for seed in 0..seeds {
+            let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
+            let t0 = Instant::now();
+            let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).expect("runs");
+            let dt = t0.elapsed().as_secs_f64();
+            times.push(dt);
+            let model = &out.model;
+            let seen = transitions_seen(model, &sim.truth, cfg.snis_window);
+            let timely = |t: &(usize, Option<usize>)| t.1.is_some_and(|s| s <= t.0 + LATE);
+            let hits = seen.transitions.iter().filter(|t| t.1.is_some()).count();
+            let timely_hits = seen.transitions.iter().filter(|t| timely(t)).count();
+            matched += hits;
+            in_time += timely_hits;
+            total += seen.transitions.len();
+            spurious += seen.spurious.len();
+            if timely_hits == seen.transitions.len() && seen.spurious.is_empty() {
+                clean += 1;
+            }
+            let params_at = |start: usize| {
+                model
+                    .segments
+                    .iter()
+                    .find(|s| s.start == start)
+                    .map(|s| s.parameters)
+            };
+            let paper = [7, 8, 10, 15];
+            if name == "cube_in_corner"
+                && seen.transitions.len() >= 4
+                && seen.transitions[..4]
+                    .iter()
+                    .zip(paper)
+                    .all(|(t, p)| timely(t) && t.1.and_then(params_at) == Some(p))
+            {
+                h1 += 1;
+            }
+            let mut seq: Vec<String> = Vec::new();
+            let mut last: Option<&str> = None;
+            for s in model
+                .segments
+                .iter()
+                .filter(|s| s.kind != SegmentKind::Transient)
+            {
+                if last != Some(s.formation.as_str()) {
+                    seq.push(format!("{}({})@{}", s.formation, s.parameters, s.start));
+                }
+                last = Some(s.formation.as_str());
+            }
+            let missed: Vec<String> = seen
+                .transitions
+                .iter()
+                .filter(|t| !timely(t))
+                .map(|t| match t.1 {
+                    Some(s) => format!("{} (+{})", t.0, s - t.0),
+                    None => t.0.to_string(),
+                })
+                .collect();
+            println!("{name} {seed} ({dt:.2} s): {}", seq.join(" "));
+            if !missed.is_empty() || !seen.spurious.is_empty() {
+                println!(
+                    "    missed or late {:?}, spurious {:?}",
+                    missed.join(" "),
+                    seen.spurious
+                );
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        println!(
+            "{name}: transitions found {matched}/{total}, in time {in_time}/{total}, spurious CF \
+             changes {spurious}, clean runs {clean}/{seeds}{}; run time median {:.2} s, max {:.2} s",
+            if name == "cube_in_corner" {
+                format!(", paper's 7, 8, 10, 15 at the right CF1-CF4 transitions {h1}/{seeds}")
+            } else {
+                String::new()
+            },
+            times[times.len() / 2],
+            times[times.len() - 1]
+        );
+    }
+}
