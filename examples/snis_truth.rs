@@ -145,6 +145,7 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
     let pc = default_prior_cov(EcKind::VertexFace, &prior);
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = 0.2;
+    cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     let mut f = Nmskf::new(cfg).expect("filter");
     let mut held: Vec<TruthContact> = Vec::new();
     let mut ties: Vec<(usize, usize)> = Vec::new();

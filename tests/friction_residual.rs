@@ -66,6 +66,7 @@ fn residuals(sim: &Simulation, window: f64) -> ([(f64, f64); 2], f64) {
     let pc = default_prior_cov(EcKind::VertexFace, &prior);
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = 0.2;
+    cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     cfg.friction_window = window;
     cfg.estimate_friction = window > 0.0;
     let mut f = Nmskf::new(cfg).expect("filter");

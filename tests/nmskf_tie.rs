@@ -28,6 +28,7 @@ fn a_face_tie_conditions_the_estimate_and_leaves_the_data_information_unchanged(
             .collect();
         let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
         cfg.friction = 0.2;
+        cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
         let mut f = Nmskf::new(cfg).expect("filter");
         let cf1 = sim.segment_samples(&segs[0]);
         let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");

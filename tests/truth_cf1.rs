@@ -149,6 +149,7 @@ fn within_paper(e: &([f64; 3], f64, f64)) -> bool {
 fn paper_noise(friction: f64) -> NmskfConfig {
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = friction;
+    cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     cfg
 }
 

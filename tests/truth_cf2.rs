@@ -116,6 +116,7 @@ fn edge_face_beats_independent_and_same_vertex_in_cf2() {
         assert!((v2 - v1).cross(&Vector3::x()).norm() < 1e-12);
         let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
         cfg.friction = 0.2;
+        cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
         let mut f = Nmskf::new(cfg).expect("filter");
         let cf1 = sim.segment_samples(&segs[0]);
         let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");

@@ -1035,6 +1035,7 @@ pub fn run(
     let mut ncfg = NmskfConfig::new(noise);
     ncfg.friction = cfg.friction;
     ncfg.second_order = cfg.second_order;
+    ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     let mut cf = Cf {
         template: free,
         keys: vec![],

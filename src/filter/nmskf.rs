@@ -32,9 +32,13 @@
 //! `φ_i (n − μ ŝ_i)` at the contact point `c_i`): friction is then *explained* and the
 //! decomposition (eq. 30) reconstructs it, leaving as noise the magnitude error
 //! (`friction_magnitude_std`), the direction error and the moment of the friction force
-//! about the uncertain contact point (`δc × f`, independent per contact). A contact
-//! standing still or reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in
-//! either tangent direction. The noise is fully correlated between the contacts of one
+//! about the uncertain contact point (`δc × f`, independent per contact). The direction
+//! is uncertain by the pose noise over the lag and by the contact point's own
+//! uncertainty (under rotation): with an angle error of std `σ` the mean friction is
+//! `κ = exp(−σ²/2)` of the full one and the rest is noise, which joins the known
+//! direction (`σ → 0`) to the unknown one continuously. A contact standing still or
+//! reversing keeps the unknown-direction model: magnitude `μ φ̂_i` in either tangent
+//! direction. The noise is fully correlated between the contacts of one
 //! face (they slide together). The coefficient `μ` itself is estimated online
 //! ([`Nmskf::friction_coefficient`]). The sliding direction and the normal are taken at
 //! the linearisation point; for v-f the moment arm `p = Nᵀn̂` is linear in the lift and
@@ -125,6 +129,16 @@ pub struct NmskfConfig {
     pub estimate_friction: bool,
     /// Weight of the configured `friction` against the data, in samples.
     pub friction_prior_samples: f64,
+    /// Covariance of `[δt; δθ]` with which the sliding of a contact point is judged
+    /// (`friction_window`): the pose sensor's own noise; `None` takes `noise.pose`.
+    /// The inflation of the measurement noise (V-A, × 5 against linearisation errors)
+    /// belongs to the contact equations, not to the displacement of a material point
+    /// between two measured poses. Judged with the inflated noise, a sliding direction
+    /// needed ≈ 5 mm of travel to be known, and the direction of a contact whose
+    /// velocity turns (a rotation about the face normal combined with a translation)
+    /// lagged by tens of degrees (with the true model, SNIS fired 100 times in the f-f
+    /// segments of 20 `cube_in_corner` seeds, 23 times with the sensor's noise).
+    pub sliding_pose_noise: Option<Matrix6<f64>>,
 }
 
 impl NmskfConfig {
@@ -143,6 +157,7 @@ impl NmskfConfig {
             friction_magnitude_std: 1.0,
             estimate_friction: true,
             friction_prior_samples: 50.0,
+            sliding_pose_noise: None,
         }
     }
 }
@@ -238,12 +253,12 @@ const HISTORY: usize = 8;
 /// The sliding state of one EC's contact point for the friction model.
 #[derive(Clone, Copy, Debug, Default)]
 struct Slide {
-    /// Mean friction wrench per unit normal force, `−μ [Rᵀŝ; c × Rᵀŝ]` in `{g}` (zero
+    /// Mean friction wrench per unit normal force, `−μ κ [Rᵀŝ; c × Rᵀŝ]` in `{g}` (zero
     /// when the direction is unknown); the base column is `G_i + col`.
     col: Vector6<f64>,
-    /// Unit sliding direction `Rᵀŝ` in `{g}` and the relative standard deviation of its
-    /// perpendicular error, when known.
-    dir: Option<(Vector3<f64>, f64)>,
+    /// Unit sliding direction `Rᵀŝ` in `{g}`, the standard deviation `σ` (rad) of its
+    /// angle and the mean cosine `κ = exp(−σ²/2)` of the angle error, when known.
+    dir: Option<(Vector3<f64>, f64, f64)>,
     /// Standard deviation (m) of the contact point per axis: the friction force acts
     /// there, so its moment has this arm error.
     arm: f64,
@@ -677,13 +692,17 @@ impl Nmskf {
     /// the last `friction_window` seconds: the displacement of the object's material
     /// point at the contact, projected on the contact plane, over the shortest lag at
     /// which it exceeds three standard deviations of the pose noise
-    /// (`2 (σ_t² + σ_θ² |c|²)` per axis), and not contradicted by the latest step (a
+    /// (`2 (σ_t² + σ_θ² |c|²)` per axis, `sliding_pose_noise`), and not contradicted by the latest step (a
     /// reversal). The contact point's own uncertainty `σ_c` (under the rotation over
     /// the lag it turns the direction) sets the direction error, and is the arm error
     /// of the friction moment.
     fn slides_into(&self, sample: &Sample, mu_f: f64, out: &mut Vec<Slide>) {
         out.clear();
-        let sp = &self.cfg.noise.pose;
+        let sp = self
+            .cfg
+            .sliding_pose_noise
+            .as_ref()
+            .unwrap_or(&self.cfg.noise.pose);
         let st2 = (sp[(0, 0)] + sp[(1, 1)] + sp[(2, 2)]) / 3.0;
         let sr2 = (sp[(3, 3)] + sp[(4, 4)] + sp[(5, 5)]) / 3.0;
         for b in &self.blocks {
@@ -696,14 +715,34 @@ impl Nmskf {
                     let nw = sample.pose.r * u.normalize();
                     let cw = model.contact_point_world(&b.lin, &sample.pose);
                     let cg = sample.pose.inverse_transform(&cw);
-                    // Uncertainty of the contact point itself (the moment arms of the
-                    // lift: `n ⊗ point` with a unit normal): it moves the material
-                    // point by `(R − R_h) δc` over the window.
+                    // Uncertainty of the contact point itself: it moves the material
+                    // point by `(R − R_h) δc` over the window. (The mean variance of the
+                    // nine `n ⊗ p` lift elements, used before, counts the normal's
+                    // prior uncertainty times |p| even once the face is tied: 0.17 m²
+                    // for a vertex known to a few mm.)
                     let nl = model.n_lift().min(9);
-                    let var_c = (0..nl)
-                        .map(|j| self.p[(b.offset + j, b.offset + j)])
-                        .sum::<f64>()
-                        / 3.0;
+                    let nh = Vector3::new(b.lin[3], b.lin[4], b.lin[5]);
+                    let var_c = if b.kind == EcKind::VertexFace && nh.norm() > 1e-12 {
+                        // v-f: the vertex is `p = Nᵀ n̂` (`N = n pᵀ` at offsets
+                        // `3 i + a`), linear in the lift.
+                        let nh = nh.normalize();
+                        let mut v = 0.0;
+                        for a in 0..3 {
+                            for i in 0..3 {
+                                for i2 in 0..3 {
+                                    v += nh[i]
+                                        * nh[i2]
+                                        * self.p[(b.offset + 3 * i + a, b.offset + 3 * i2 + a)];
+                                }
+                            }
+                        }
+                        v / 3.0
+                    } else {
+                        (0..nl)
+                            .map(|j| self.p[(b.offset + j, b.offset + j)])
+                            .sum::<f64>()
+                            / 3.0
+                    };
                     let sd0 = (2.0 * (st2 + sr2 * cg.norm_squared())).sqrt();
                     // The latest step: a direction that it contradicts is a reversal.
                     let mut latest: Option<Vector3<f64>> = None;
@@ -729,9 +768,11 @@ impl Nmskf {
                         if len >= 3.0 * sd0 && len.is_finite() {
                             let s_g = sample.pose.r.transpose() * (dtan / len);
                             let m = cg.cross(&s_g);
+                            let rel = sd / len;
+                            let kappa = (-0.5 * rel * rel).exp();
                             sl.unit = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]);
-                            sl.col = sl.unit * -mu_f;
-                            sl.dir = Some((s_g, sd / len));
+                            sl.col = sl.unit * (-mu_f * kappa);
+                            sl.dir = Some((s_g, rel, kappa));
                             sl.arm = var_c.sqrt();
                             break;
                         }
@@ -836,7 +877,8 @@ impl Nmskf {
         if cfg.estimate_friction && !marginal && n_w > 0 {
             let mut fw = Vector6::zeros();
             for (i, sl) in sc.slides.iter().enumerate() {
-                fw += sl.unit * phi.get(i).copied().unwrap_or(0.0).max(0.0);
+                let kappa = sl.dir.map_or(0.0, |d| d.2);
+                fw += sl.unit * (kappa * phi.get(i).copied().unwrap_or(0.0).max(0.0));
             }
             let fw = *whiten * fw;
             let (mut vv, mut yv) = (0.0, 0.0);
@@ -943,9 +985,9 @@ impl Nmskf {
                 // and its derivative belongs in `H` (else the arm only follows the
                 // linearisation point, a feedback loop along unobserved directions).
                 let fr = match (b.kind, sc.slides.get(i).and_then(|sl| sl.dir)) {
-                    (EcKind::VertexFace, Some((sdir, _))) => {
+                    (EcKind::VertexFace, Some((sdir, _, kappa))) => {
                         let nh = Vector3::new(b.lin[3], b.lin[4], b.lin[5]);
-                        (nh.norm() > 1e-12).then(|| (nh.normalize(), sdir))
+                        (nh.norm() > 1e-12).then(|| (nh.normalize(), sdir * kappa))
                     }
                     _ => None,
                 };
@@ -1091,11 +1133,19 @@ impl Nmskf {
                     // direction error across it; else both tangent axes alike.
                     let sl = sc.slides.get(i).copied().unwrap_or_default();
                     let (axes, sigs) = match sl.dir {
-                        Some((sdir, rel)) => {
+                        Some((sdir, _, kappa)) => {
+                            // Magnitude `μ φ m` (mean 1, std `friction_magnitude_std`) at
+                            // an angle error of std σ (wrapped normal, `E cos = κ`,
+                            // `E cos² = (1 + κ⁴)/2`) about the mean `μ φ κ ŝ`: from the
+                            // known direction (σ → 0) to the unknown one (σ → ∞).
                             let full = sig * std::f64::consts::SQRT_2;
+                            let m2 = 1.0 + cfg.friction_magnitude_std.powi(2);
+                            let k4 = kappa.powi(4);
+                            let along = (m2 * 0.5 * (1.0 + k4) - kappa * kappa).max(0.0);
+                            let across = m2 * 0.5 * (1.0 - k4);
                             (
                                 [sdir, u.cross(&sdir)],
-                                [full * cfg.friction_magnitude_std, full * rel.min(1.0)],
+                                [full * along.sqrt(), full * across.sqrt()],
                             )
                         }
                         None => (*ts, [sig, sig]),
