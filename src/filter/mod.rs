@@ -19,6 +19,13 @@ pub trait Constraints: Send + Sync {
     /// Evaluate `c(x)` into `res` (length [`Constraints::len`]) and `∂c/∂x` into `jac`
     /// (row-major, `len × x.len()`).
     fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]);
+    /// Add `Σ_r λ_r ∇²c_r(x)` to `h` (`x.len()` square), the constraints' part of the
+    /// Hessian of the Lagrangian `F + λᵀc`; `lambda` has one multiplier per residual.
+    /// Returns `false` (the default) when the set does not provide its curvature:
+    /// the projection then leaves this set's curvature out (exact for linear sets).
+    fn add_curvature(&self, _x: &[f64], _lambda: &[f64], _h: &mut nalgebra::DMatrix<f64>) -> bool {
+        false
+    }
 }
 
 pub mod consistency;
