@@ -76,6 +76,15 @@ pub struct EngineConfig {
     pub reevaluate_every: usize,
     /// ... or after this share of the CF's age, when that is longer.
     pub reevaluate_growth: f64,
+    /// At a re-comparison (IV-C step 5), a reduced model that trailed the selected one
+    /// by more than this many nats at the last comparison sits this one out (and
+    /// takes part in the next): the evidence gap of a wrong model grows with the
+    /// data, so a distant model does not overtake within one interval.
+    pub reselect_skip_margin: f64,
+    /// After a transition the reductions are compared on top of the two most
+    /// plausible primitive models (TR tests, then F tests); the second only when it
+    /// trails the first by at most this many nats (a Bayes factor of e¹⁰ is decisive).
+    pub primitive_margin: f64,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
     /// Smallest share of a gained contact's (whitened) wrench column outside the span
@@ -109,6 +118,8 @@ impl Default for EngineConfig {
             reevaluate_every: 100,
             min_gain_novelty: 0.05,
             reevaluate_growth: 0.5,
+            reselect_skip_margin: 10.0,
+            primitive_margin: 10.0,
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
@@ -226,6 +237,8 @@ struct Cf {
     origin: Option<TransitionId>,
     /// True once the first selection was made.
     decided: bool,
+    /// Reduced models left out of the last re-comparison (by evidence key).
+    skipped: std::collections::BTreeSet<String>,
 }
 
 /// Selection levels, in the order they are applied.
@@ -620,8 +633,9 @@ impl<'a> Engine<'a> {
         let mut starts: Vec<(String, DVector<f64>, f64)> = Vec::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
         let mut best: Option<(f64, Choice, Projection, String)> = None;
-        // Keep the two most plausible primitive models (without reduction) and compare
-        // the reductions on top of those only.
+        // Keep the two most plausible primitive models (without reduction), the second
+        // only within `primitive_margin` of the first, and compare the reductions on
+        // top of those only.
         if prims.len() > 2 {
             let mut scored: Vec<(f64, usize)> = Vec::new();
             let jobs: Vec<(Option<String>, Vec<&Instance>)> = prims
@@ -645,7 +659,13 @@ impl<'a> Engine<'a> {
                 }
             }
             scored.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal));
-            let keep: Vec<usize> = scored.iter().take(2).map(|s| s.1).collect();
+            let top = scored.first().map_or(0.0, |s| s.0);
+            let keep: Vec<usize> = scored
+                .iter()
+                .take(2)
+                .filter(|s| s.0 >= top - self.cfg.primitive_margin)
+                .map(|s| s.1)
+                .collect();
             let mut j = 0;
             prims.retain(|_| {
                 let k = keep.contains(&j);
@@ -690,6 +710,12 @@ impl<'a> Engine<'a> {
             }
             red_sets.push(reds);
         }
+        let trail_limit = cf
+            .selected_key
+            .as_ref()
+            .and_then(|k| cf.evidence.get(k))
+            .map_or(f64::NEG_INFINITY, |e| e - self.cfg.reselect_skip_margin);
+        let mut skipped = std::collections::BTreeSet::new();
         for (pi, (prim, reds)) in prims.iter().zip(&red_sets).enumerate() {
             let mut m = bm.clone();
             let mut cons: Vec<&Instance> = base.iter().collect();
@@ -719,10 +745,18 @@ impl<'a> Engine<'a> {
                     (Some(pn), false) => pn.clone(),
                     (None, _) => red_name.clone(),
                 };
+                if cf.decided
+                    && !cf.skipped.contains(&key)
+                    && cf.evidence.get(&key).is_some_and(|e| *e < trail_limit)
+                {
+                    skipped.insert(key);
+                    continue;
+                }
                 jobs.push((Some(key), all));
                 meta.push((pi, Some(ri)));
             }
         }
+        cf.skipped = skipped;
         let results = self.evaluate_all(cf, &post, &info, &jobs);
         for (((key, _), (pi, ri)), res) in jobs.into_iter().zip(meta).zip(results) {
             let Ok(p) = res else {
@@ -1051,6 +1085,7 @@ pub fn run(
         starts: Default::default(),
         priors: Default::default(),
         selected_key: None,
+        skipped: Default::default(),
         origin: None,
         decided: false,
     };
@@ -1702,6 +1737,7 @@ fn transform(
         starts: Default::default(),
         priors: Default::default(),
         selected_key: None,
+        skipped: Default::default(),
         origin: Some(tid),
         decided: false,
     }))
