@@ -32,6 +32,11 @@ pub trait Lift {
     fn n_lift(&self) -> usize;
     /// `g(x)` into `g`, `∂g/∂x` into `jac` (row-major n_lift × n_x).
     fn eval(&self, x: &[f64], g: &mut [f64], jac: &mut [f64]);
+    /// The block structure of `∂g/∂x`, when it is block diagonal: per block the
+    /// offset and length in `x`, then in `g`; `None` (the default) for a dense one.
+    fn blocks(&self) -> Option<Vec<[usize; 4]>> {
+        None
+    }
 }
 
 /// The lift of a CF: the EC lifts side by side.
@@ -78,6 +83,17 @@ impl Lift for CfLift {
             ox += np;
             ol += nl;
         }
+    }
+    fn blocks(&self) -> Option<Vec<[usize; 4]>> {
+        let (mut ox, mut ol) = (0, 0);
+        let mut out = Vec::with_capacity(self.kinds.len());
+        for k in &self.kinds {
+            let m = k.model();
+            out.push([ox, m.n_params(), ol, m.n_lift()]);
+            ox += m.n_params();
+            ol += m.n_lift();
+        }
+        Some(out)
     }
 }
 
@@ -521,6 +537,7 @@ fn minimise(
 ) -> Result<Minimum, FilterError> {
     let nx = lift.n_x();
     let nl = lift.n_lift();
+    let blocks = lift.blocks();
     let mut g = vec![0.0; nl];
     let mut jg = vec![0.0; nl * nx];
     let objective =
@@ -536,7 +553,24 @@ fn minimise(
                 let lg = &info.lambda * &gv;
                 f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
                 grad += jm.transpose() * (lg - &info.eta);
-                hess += jm.transpose() * &info.lambda * &jm;
+                match &blocks {
+                    // Jᵀ Λ J with a block-diagonal J (one block per EC): Λ J one
+                    // column block at a time, then Jᵀ (Λ J) one row block at a time.
+                    Some(bl) => {
+                        let mut lj = DMatrix::zeros(nl, nx);
+                        for &[ox, np, ol, nb] in bl {
+                            lj.columns_mut(ox, np).copy_from(
+                                &(info.lambda.columns(ol, nb) * jm.view((ol, ox), (nb, np))),
+                            );
+                        }
+                        for &[ox, np, ol, nb] in bl {
+                            let rows = jm.view((ol, ox), (nb, np)).transpose() * lj.rows(ol, nb);
+                            let mut hr = hess.rows_mut(ox, np);
+                            hr += rows;
+                        }
+                    }
+                    None => hess += jm.transpose() * &info.lambda * &jm,
+                }
             }
             (f, grad, hess)
         };
@@ -622,9 +656,11 @@ fn minimise(
         // Restoration: minimum-norm Newton steps back onto the manifold, with the
         // Jacobian at the restored point (the evaluation computes it anyway); a chord
         // method with this iteration's C converged too slowly after long steps along
-        // curved constraints, and the merit then rejected them.
+        // curved constraints, and the merit then rejected them. Down to 1e-11, a
+        // decade inside the convergence test's 1e-10 (at 1e-13 the last Newton step
+        // of each restoration only polished round-off).
         let restore = |y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
-            onto_manifold(st, y, Some(&keep), 6, 1e-13, cfg.rank_tol)
+            onto_manifold(st, y, Some(&keep), 6, 1e-11, cfg.rank_tol)
         };
         // The step is accepted on the exact-penalty merit F + ρ‖c‖₁ (ρ above the
         // multipliers), so that an infeasible iterate cannot run away. A rejected
