@@ -8,9 +8,11 @@
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
 //! transient); a clean run finds every transition in time with no spurious change. For
 //! `cube_in_corner` it also counts the runs whose first four transitions are found in
-//! time with the paper's H1 parameter counts (V-B: 7, 8, 10, 15).
+//! time with the paper's H1 parameter counts (V-B: 7, 8, 10, 15), and, per parameter
+//! of the paper's Fig. 5, how often the final estimate beats the paper's error and the
+//! mean of (error/σ)² against its χ² band (the calibration of the reported 2σ).
 
-use polyfeat::compare::transitions_seen;
+use polyfeat::compare::{fig5_rows, transitions_seen};
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
 use polyfeat::engine::{run, EngineConfig};
@@ -34,6 +36,8 @@ fn main() {
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
         let mut times = Vec::new();
+        // Per Fig. 5 parameter: (seeds estimated, error below the paper's, Σ (error/σ)²).
+        let mut fig5: Vec<(&'static str, usize, usize, f64)> = Vec::new();
         for seed in 0..seeds {
             let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
             let t0 = Instant::now();
@@ -68,6 +72,22 @@ fn main() {
                     .all(|(t, p)| timely(t) && t.1.and_then(params_at) == Some(p))
             {
                 h1 += 1;
+            }
+            if name == "cube_in_corner" {
+                for r in fig5_rows(model, &sim.truth) {
+                    let k = match fig5.iter().position(|e| e.0 == r.parameter) {
+                        Some(k) => k,
+                        None => {
+                            fig5.push((r.parameter, 0, 0, 0.0));
+                            fig5.len() - 1
+                        }
+                    };
+                    if let (Some(e), Some(s2)) = (r.error(), r.two_sigma) {
+                        fig5[k].1 += 1;
+                        fig5[k].2 += usize::from(e < r.paper_error());
+                        fig5[k].3 += (2.0 * e / s2).powi(2);
+                    }
+                }
             }
             let mut seq: Vec<String> = Vec::new();
             let mut last: Option<&str> = None;
@@ -111,5 +131,30 @@ fn main() {
             times[times.len() / 2],
             times[times.len() - 1]
         );
+        if !fig5.is_empty() {
+            // The mean of (error/σ)² over n seeds is χ²(n)/n when the reported 2σ is
+            // right: its two-sided 95 % band is printed beside it.
+            println!(
+                "{name} Fig. 5, final estimates: parameter: seeds estimated, error below the \
+                 paper's, mean (error/σ)²"
+            );
+            for (p, n, below, z2) in &fig5 {
+                let band = if *n > 0 {
+                    let chi = statrs::distribution::ChiSquared::new(*n as f64).expect("dof");
+                    use statrs::distribution::ContinuousCDF;
+                    format!(
+                        " (95 % band [{:.2}, {:.2}])",
+                        chi.inverse_cdf(0.025) / *n as f64,
+                        chi.inverse_cdf(0.975) / *n as f64
+                    )
+                } else {
+                    String::new()
+                };
+                println!(
+                    "  {p}: {n}, {below}, {:.2}{band}",
+                    if *n > 0 { z2 / *n as f64 } else { f64::NAN }
+                );
+            }
+        }
     }
 }

@@ -732,29 +732,16 @@ fn minimise(
             break;
         }
     }
-    let (f, grad, mut hess) = objective(&x, &mut g, &mut jg);
+    // (The Laplace term of eq. 29 keeps the Gauss–Newton Hessian of F on the tangent
+    // space. With the normalisations' curvature Σλ∇²c added there as well, the
+    // reductions' own curvature being unknown, equivalent models — v5 in the plane
+    // through v1, v2 or v3 perpendicular to ez, the same plane once f-f holds —
+    // differed by thousands of nats where the multipliers were large.)
+    let (f, _, hess) = objective(&x, &mut g, &mut jg);
     let (cv, cm) = st.eval(x.as_slice());
     // The rows left out must hold with the others (they do where they were redundant).
     converged &= cv.amax() < 1e-8;
     let t = null_basis(&cm, cfg.rank_tol);
-    // The Laplace integral (eq. 29) runs over the manifold: its curvature enters
-    // through the Hessian of the Lagrangian, Tᵀ(∇²F + Σ λ ∇²c)T, with the multipliers
-    // of the minimum (least squares on ∇F + Cᵀλ = 0 over the independent rows). The
-    // sets that provide their curvature (the normalisations, common to every model)
-    // contribute; the compiled reductions, mostly linear, do not.
-    if t.ncols() > 0 && !keep.is_empty() {
-        let ck = cm.select_rows(&keep);
-        let lam = SymSolve::new(&(&ck * ck.transpose()), 1e-12).solve(&(-(&ck * &grad)));
-        let mut lf = vec![0.0; st.m];
-        for (k, &r) in keep.iter().enumerate() {
-            lf[r] = lam[k];
-        }
-        let mut hl = hess.clone();
-        st.add_curvature(x.as_slice(), &lf, &mut hl);
-        if (t.transpose() * &hl * &t).cholesky().is_some() {
-            hess = hl;
-        }
-    }
     Ok(Minimum {
         x,
         t,
