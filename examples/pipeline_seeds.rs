@@ -36,8 +36,9 @@ fn main() {
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
         let mut times = Vec::new();
-        // Per Fig. 5 parameter: (seeds estimated, error below the paper's, Σ (error/σ)²).
-        let mut fig5: Vec<(&'static str, usize, usize, f64)> = Vec::new();
+        // Per Fig. 5 parameter: (seeds estimated, error below the paper's, (error/σ)²
+        // per seed).
+        let mut fig5: Vec<(&'static str, usize, usize, Vec<f64>)> = Vec::new();
         for seed in 0..seeds {
             let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
             let t0 = Instant::now();
@@ -78,14 +79,14 @@ fn main() {
                     let k = match fig5.iter().position(|e| e.0 == r.parameter) {
                         Some(k) => k,
                         None => {
-                            fig5.push((r.parameter, 0, 0, 0.0));
+                            fig5.push((r.parameter, 0, 0, Vec::new()));
                             fig5.len() - 1
                         }
                     };
                     if let (Some(e), Some(s2)) = (r.error(), r.two_sigma) {
                         fig5[k].1 += 1;
                         fig5[k].2 += usize::from(e < r.paper_error());
-                        fig5[k].3 += (2.0 * e / s2).powi(2);
+                        fig5[k].3.push((2.0 * e / s2).powi(2));
                     }
                 }
             }
@@ -132,27 +133,28 @@ fn main() {
             times[times.len() - 1]
         );
         if !fig5.is_empty() {
-            // The mean of (error/σ)² over n seeds is χ²(n)/n when the reported 2σ is
-            // right: its two-sided 95 % band is printed beside it.
+            // With a right 2σ, (error/σ)² is χ²(1) per seed: median 0.45, above 6.63 on
+            // 1 % of the seeds. The mean over n seeds is χ²(n)/n (its 95 % band is
+            // printed), and a single broken run dominates it.
             println!(
                 "{name} Fig. 5, final estimates: parameter: seeds estimated, error below the \
-                 paper's, mean (error/σ)²"
+                 paper's; (error/σ)²: median, seeds above 6.63, mean (95 % band)"
             );
-            for (p, n, below, z2) in &fig5 {
-                let band = if *n > 0 {
-                    let chi = statrs::distribution::ChiSquared::new(*n as f64).expect("dof");
-                    use statrs::distribution::ContinuousCDF;
-                    format!(
-                        " (95 % band [{:.2}, {:.2}])",
-                        chi.inverse_cdf(0.025) / *n as f64,
-                        chi.inverse_cdf(0.975) / *n as f64
-                    )
-                } else {
-                    String::new()
-                };
+            for (p, n, below, z2) in &mut fig5 {
+                if z2.is_empty() {
+                    println!("  {p}: 0");
+                    continue;
+                }
+                z2.sort_by(f64::total_cmp);
+                let chi = statrs::distribution::ChiSquared::new(*n as f64).expect("dof");
+                use statrs::distribution::ContinuousCDF;
                 println!(
-                    "  {p}: {n}, {below}, {:.2}{band}",
-                    if *n > 0 { z2 / *n as f64 } else { f64::NAN }
+                    "  {p}: {n}, {below}; {:.2}, {}, {:.2} ([{:.2}, {:.2}])",
+                    z2[z2.len() / 2],
+                    z2.iter().filter(|v| **v > 6.63).count(),
+                    z2.iter().sum::<f64>() / *n as f64,
+                    chi.inverse_cdf(0.025) / *n as f64,
+                    chi.inverse_cdf(0.975) / *n as f64
                 );
             }
         }
