@@ -3,9 +3,9 @@
 //! the CF sequence with a contact gain, a contact loss and a free-space gap, the
 //! paper's e-f reduction (8 parameters), and the transition times.
 //!
-//! Only the seeds listed (16 of the first 20) are recognised today; the full validation of
-//! issue 4 over 20 seeds is not met yet (seeds 2, 10, 13 and 15 add a spurious contact
-//! or detect a transition late), and this test guards what works.
+//! Only the seeds listed (17 of the first 20) are recognised today; the full validation of
+//! issue 4 over 20 seeds is not met yet (seeds 10, 13 and 15 add a spurious contact or
+//! detect a transition late), and this test guards what works.
 
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
@@ -20,7 +20,7 @@ fn contact_loss_sequence_is_recognised() {
         .expect("shipped library loads");
     let cfg = EngineConfig::from_library(&lib);
     let mut checked = 0;
-    let seeds = [0u64, 1, 3, 4, 5, 6, 7, 8, 9, 11, 12, 14, 16, 17, 18, 19];
+    let seeds = [0u64, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 14, 16, 17, 18, 19];
     for seed in seeds {
         let sim = simulate(&scenario("contact_loss").unwrap(), seed).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();

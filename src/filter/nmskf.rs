@@ -736,7 +736,17 @@ impl Nmskf {
                                 }
                             }
                         }
-                        v / 3.0
+                        // The contact point is taken at the linearisation point: its
+                        // distance from the current estimate is part of its error (a
+                        // vertex still converging after the first contact moves by
+                        // centimetres between re-linearisations, and the sliding
+                        // direction of a contact the object pivots about was then
+                        // known with confidence and wrong).
+                        let o = b.offset;
+                        let pm: Vector3<f64> = Vector3::from_fn(|a, _| {
+                            (0..3).map(|i| nh[i] * self.mu[o + 3 * i + a]).sum::<f64>()
+                        });
+                        (v + (pm - cg).norm_squared()) / 3.0
                     } else {
                         (0..nl)
                             .map(|j| self.p[(b.offset + j, b.offset + j)])
