@@ -256,9 +256,9 @@ struct Slide {
     /// Mean friction wrench per unit normal force, `−μ κ [Rᵀŝ; c × Rᵀŝ]` in `{g}` (zero
     /// when the direction is unknown); the base column is `G_i + col`.
     col: Vector6<f64>,
-    /// Unit sliding direction `Rᵀŝ` in `{g}`, the standard deviation `σ` (rad) of its
-    /// angle and the mean cosine `κ = exp(−σ²/2)` of the angle error, when known.
-    dir: Option<(Vector3<f64>, f64, f64)>,
+    /// Unit sliding direction `Rᵀŝ` in `{g}` and the mean cosine `κ = exp(−σ²/2)` of
+    /// its angle error (std `σ`, rad), when known.
+    dir: Option<(Vector3<f64>, f64)>,
     /// Standard deviation (m) of the contact point per axis: the friction force acts
     /// there, so its moment has this arm error.
     arm: f64,
@@ -782,7 +782,7 @@ impl Nmskf {
                             let kappa = (-0.5 * rel * rel).exp();
                             sl.unit = Vector6::new(s_g[0], s_g[1], s_g[2], m[0], m[1], m[2]);
                             sl.col = sl.unit * (-mu_f * kappa);
-                            sl.dir = Some((s_g, rel, kappa));
+                            sl.dir = Some((s_g, kappa));
                             sl.arm = var_c.sqrt();
                             break;
                         }
@@ -887,7 +887,7 @@ impl Nmskf {
         if cfg.estimate_friction && !marginal && n_w > 0 {
             let mut fw = Vector6::zeros();
             for (i, sl) in sc.slides.iter().enumerate() {
-                let kappa = sl.dir.map_or(0.0, |d| d.2);
+                let kappa = sl.dir.map_or(0.0, |d| d.1);
                 fw += sl.unit * (kappa * phi.get(i).copied().unwrap_or(0.0).max(0.0));
             }
             let fw = *whiten * fw;
@@ -995,7 +995,7 @@ impl Nmskf {
                 // and its derivative belongs in `H` (else the arm only follows the
                 // linearisation point, a feedback loop along unobserved directions).
                 let fr = match (b.kind, sc.slides.get(i).and_then(|sl| sl.dir)) {
-                    (EcKind::VertexFace, Some((sdir, _, kappa))) => {
+                    (EcKind::VertexFace, Some((sdir, kappa))) => {
                         let nh = Vector3::new(b.lin[3], b.lin[4], b.lin[5]);
                         (nh.norm() > 1e-12).then(|| (nh.normalize(), sdir * kappa))
                     }
@@ -1143,7 +1143,7 @@ impl Nmskf {
                     // direction error across it; else both tangent axes alike.
                     let sl = sc.slides.get(i).copied().unwrap_or_default();
                     let (axes, sigs) = match sl.dir {
-                        Some((sdir, _, kappa)) => {
+                        Some((sdir, kappa)) => {
                             // Magnitude `μ φ m` (mean 1, std `friction_magnitude_std`) at
                             // an angle error of std σ (wrapped normal, `E cos = κ`,
                             // `E cos² = (1 + κ⁴)/2`) about the mean `μ φ κ ŝ`: from the
