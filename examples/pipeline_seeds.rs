@@ -6,7 +6,10 @@
 //! `cargo run --release --example pipeline_seeds [-- SEEDS]` (default 20). A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
-//! transient); a clean run finds every transition in time with no spurious change. For
+//! transient); a clean run finds every transition in time with no spurious change. The
+//! stricter count is issue 4's own: a `transition` decision (taken at the SNIS alarm)
+//! from `m` samples before the true transition to 6 samples after its transient, with
+//! the CF recognised. For
 //! `cube_in_corner` it also counts the runs whose first four transitions are found in
 //! time with the paper's H1 parameter counts (V-B: 7, 8, 10, 15), and, per parameter
 //! of the paper's Fig. 5, how often the final estimate beats the paper's error and the
@@ -35,6 +38,9 @@ fn main() {
     for name in ["contact_loss", "cube_in_corner"] {
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
+        // Issue 4's own measure: the transition detected (a `transition` decision, at
+        // the SNIS alarm) at most 6 samples after the true transient, its CF recognised.
+        let mut strict = 0;
         let mut times = Vec::new();
         // Per Fig. 5 parameter: (seeds estimated, error below the paper's, (error/σ)²
         // per seed).
@@ -50,6 +56,20 @@ fn main() {
             let timely = |t: &(usize, Option<usize>)| t.1.is_some_and(|s| s <= t.0 + LATE);
             let hits = seen.transitions.iter().filter(|t| t.1.is_some()).count();
             let timely_hits = seen.transitions.iter().filter(|t| timely(t)).count();
+            for &(t, hit) in &seen.transitions {
+                let settled = sim
+                    .truth
+                    .segments
+                    .iter()
+                    .find(|g| g.start >= t && g.kind != polyfeat::sim::SegmentKind::Transient)
+                    .map_or(t, |g| g.start);
+                let detected = model.decisions.iter().any(|d| {
+                    d.what == "transition"
+                        && d.sample + cfg.snis_window >= t
+                        && d.sample <= settled + 6
+                });
+                strict += usize::from(hit.is_some() && detected);
+            }
             matched += hits;
             in_time += timely_hits;
             total += seen.transitions.len();
@@ -122,8 +142,9 @@ fn main() {
         }
         times.sort_by(f64::total_cmp);
         println!(
-            "{name}: transitions found {matched}/{total}, in time {in_time}/{total}, spurious CF \
-             changes {spurious}, clean runs {clean}/{seeds}{}; run time median {:.2} s, max {:.2} s",
+            "{name}: transitions found {matched}/{total}, in time {in_time}/{total} (detected \
+             within 6 samples after the transient {strict}/{total}), spurious CF changes \
+             {spurious}, clean runs {clean}/{seeds}{}; run time median {:.2} s, max {:.2} s",
             if name == "cube_in_corner" {
                 format!(", paper's 7, 8, 10, 15 at the right CF1-CF4 transitions {h1}/{seeds}")
             } else {
