@@ -76,10 +76,11 @@ pub struct EngineConfig {
     pub reevaluate_every: usize,
     /// ... or after this share of the CF's age, when that is longer.
     pub reevaluate_growth: f64,
-    /// At a re-comparison (IV-C step 5), a reduced model that trailed the selected one
-    /// by more than this many nats at the last comparison sits this one out (and
-    /// takes part in the next): the evidence gap of a wrong model grows with the
-    /// data, so a distant model does not overtake within one interval.
+    /// At a periodic re-comparison (IV-C step 5), a reduced model that trailed the
+    /// selected one by more than this many nats at the last comparison sits this one
+    /// out (and takes part in the next): the evidence gap of a wrong model grows with
+    /// the data, so a distant model does not overtake within one interval. The
+    /// comparison that closes a CF is always complete (its evidences are reported).
     pub reselect_skip_margin: f64,
     /// After a transition the reductions are compared on top of the two most
     /// plausible primitive models (TR tests, then F tests); the second only when it
@@ -601,8 +602,10 @@ impl<'a> Engine<'a> {
     /// Steps 4–5: compare the primitive models proposed after the transition into this
     /// CF (Table I, TR_i) and, on top of each, the template's reduction hypotheses
     /// (F_i, plus "no extra hypothesis"); keep the most plausible pair and record a
-    /// switch when it changes while the CF lasts (IV-C step 5).
-    fn select_models(&mut self, cf: &mut Cf, at: usize) -> Result<(), FilterError> {
+    /// switch when it changes while the CF lasts (IV-C step 5). `periodic` marks the
+    /// re-comparisons while the CF lasts, which may leave distant models out
+    /// ([`EngineConfig::reselect_skip_margin`]).
+    fn select_models(&mut self, cf: &mut Cf, at: usize, periodic: bool) -> Result<(), FilterError> {
         if cf.nmskf.n_contacts() == 0 {
             return Ok(());
         }
@@ -745,7 +748,8 @@ impl<'a> Engine<'a> {
                     (Some(pn), false) => pn.clone(),
                     (None, _) => red_name.clone(),
                 };
-                if cf.decided
+                if periodic
+                    && cf.decided
                     && !cf.skipped.contains(&key)
                     && cf.evidence.get(&key).is_some_and(|e| *e < trail_limit)
                 {
@@ -1142,7 +1146,7 @@ pub fn run(
             // Close the old CF's record at its restored state (a false alarm keeps it).
             let mut old = snap.clone();
             if !same {
-                eng.select_models(&mut old, det)?;
+                eng.select_models(&mut old, det, false)?;
             }
             let rec = eng.record(&old);
             if same {
@@ -1233,7 +1237,7 @@ pub fn run(
         }
         if cf.nmskf.n_contacts() > 0 && since_eval >= interval {
             since_eval = 0;
-            eng.select_models(&mut cf, k)?;
+            eng.select_models(&mut cf, k, true)?;
         }
     }
     progress(samples.len());
@@ -1246,7 +1250,7 @@ pub fn run(
             trace[ks].nis = info.nis;
             decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
         }
-        eng.select_models(&mut c, det)?;
+        eng.select_models(&mut c, det, false)?;
         for l in labels.iter_mut() {
             if *l == Label::Cf(usize::MAX) {
                 *l = Label::Cf(idx);
@@ -1255,7 +1259,7 @@ pub fn run(
         let rec = eng.record(&c);
         records.push(rec);
     } else {
-        eng.select_models(&mut cf, samples.len() - 1)?;
+        eng.select_models(&mut cf, samples.len() - 1, false)?;
         let rec = eng.record(&cf);
         records.push(rec);
     }
@@ -1598,7 +1602,7 @@ fn decide(
     let false_alarm = cands[0].clone();
     let mut chosen = cands.swap_remove(pick);
     if chosen.transition.is_some() {
-        eng.select_models(&mut chosen.cf, det)?;
+        eng.select_models(&mut chosen.cf, det, false)?;
         // A gain whose most plausible model makes the new EC a copy of an existing one
         // (same vertex on the same face after the merges) adds no contact: it is a
         // false alarm.
