@@ -24,7 +24,7 @@ use nalgebra::DVector;
 use polyfeat::filter::consistency::Snis;
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
 use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
-use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::filter::{Constraints, Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
 use polyfeat::sim::{scenario, simulate, SegmentKind, TruthContact};
@@ -36,24 +36,6 @@ const TIE: f64 = 1e-4;
 /// `--verbose`: one line per segment.
 fn verbose() -> bool {
     std::env::args().any(|a| a == "--verbose")
-}
-
-/// Equalities `x[a] = x[b]` over the CF's primitive parameters.
-struct Equal(Vec<(usize, usize)>);
-
-impl Constraints for Equal {
-    fn len(&self) -> usize {
-        self.0.len()
-    }
-    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
-        jac.iter_mut().for_each(|v| *v = 0.0);
-        let n = x.len();
-        for (r, &(a, b)) in self.0.iter().enumerate() {
-            res[r] = x[a] - x[b];
-            jac[r * n + a] = 1.0;
-            jac[r * n + b] = -1.0;
-        }
-    }
 }
 
 /// `n_a · n_b = 0` between blocks `a` and `b`: a newly touched face perpendicular to
@@ -94,7 +76,7 @@ fn relinearise(f: &mut Nmskf, ties: &[(usize, usize)], perp: &[(usize, usize)]) 
     };
     let lift = CfLift::new(&post.kinds);
     let norm = Normalisation::new(&post.kinds);
-    let eq = Equal(
+    let eq = Equalities(
         ties.iter()
             .flat_map(|&(i, j)| (3..7).map(move |r| (7 * j + r, 7 * i + r)))
             .collect(),

@@ -10,28 +10,15 @@
 use nalgebra::{DVector, Vector3};
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
 use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
-use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::filter::{Constraints, Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
 use polyfeat::sim::{scenario, simulate, SegmentKind, Simulation};
 
 /// The true model of CF2: both vertices on one face, `(a, b, c, d)` of block 2 equal
 /// to block 1's (CF state `[p1, n1, d1, p2, n2, d2]`).
-struct SameFace;
-
-impl Constraints for SameFace {
-    fn len(&self) -> usize {
-        4
-    }
-    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
-        jac.iter_mut().for_each(|v| *v = 0.0);
-        let n = x.len();
-        for r in 0..4 {
-            res[r] = x[10 + r] - x[3 + r];
-            jac[r * n + 10 + r] = 1.0;
-            jac[r * n + 3 + r] = -1.0;
-        }
-    }
+fn same_face() -> Equalities {
+    Equalities((0..4).map(|r| (10 + r, 3 + r)).collect())
 }
 
 /// Re-linearise every block at the projection onto the true model.
@@ -40,8 +27,9 @@ fn relinearise(f: &mut Nmskf) {
     let info = Information::from_posterior(&post).expect("information");
     let lift = CfLift::new(&post.kinds);
     let norm = Normalisation::new(&post.kinds);
+    let face = same_face();
     let cons: Vec<&dyn Constraints> = if post.kinds.len() == 2 {
-        vec![&SameFace]
+        vec![&face]
     } else {
         vec![]
     };

@@ -12,28 +12,10 @@
 use nalgebra::{DMatrix, DVector};
 use polyfeat::filter::iekf::{project, CfLift, Information, Lift, Normalisation, ProjectionConfig};
 use polyfeat::filter::nmskf::{default_prior_cov, LiftedPosterior};
-use polyfeat::filter::{Constraints, PriorConfig};
+use polyfeat::filter::{Constraints, Equalities, PriorConfig};
 use polyfeat::model::EcKind;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// Equalities `x[a] = x[b]`.
-struct Equal(Vec<(usize, usize)>);
-
-impl Constraints for Equal {
-    fn len(&self) -> usize {
-        self.0.len()
-    }
-    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
-        jac.iter_mut().for_each(|v| *v = 0.0);
-        let n = x.len();
-        for (r, &(a, b)) in self.0.iter().enumerate() {
-            res[r] = x[a] - x[b];
-            jac[r * n + a] = 1.0;
-            jac[r * n + b] = -1.0;
-        }
-    }
-}
 
 #[test]
 fn equivalent_reductions_have_equal_evidence() {
@@ -91,8 +73,8 @@ fn equivalent_reductions_have_equal_evidence() {
         // Faces tied (f2 = f1, f3 = f1), v2 at the height of v1, and v3 at the height of
         // v1 (a) or of v2 (b).
         let faces: Vec<(usize, usize)> = (3..7).flat_map(|r| [(7 + r, r), (14 + r, r)]).collect();
-        let a = Equal(faces.iter().copied().chain([(9, 2), (16, 2)]).collect());
-        let b = Equal(faces.iter().copied().chain([(9, 2), (16, 9)]).collect());
+        let a = Equalities(faces.iter().copied().chain([(9, 2), (16, 2)]).collect());
+        let b = Equalities(faces.iter().copied().chain([(9, 2), (16, 9)]).collect());
         let pa = project(&info, &lift, &norm, &[&a], &x, &cfg).expect("projection a");
         // From another start (the engine warm-starts each model from its own last
         // projection).
@@ -112,4 +94,35 @@ fn equivalent_reductions_have_equal_evidence() {
         cases += 1;
     }
     assert_eq!(cases, 20);
+}
+
+/// `Equalities`: residuals and Jacobian against central differences at random points.
+#[test]
+fn equalities_jacobian_matches_finite_differences() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let eq = Equalities(vec![(3, 0), (5, 1), (2, 4)]);
+    let (n, m) = (6, eq.len());
+    let mut points = 0;
+    for _ in 0..20 {
+        let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let (mut res, mut jac) = (vec![0.0; m], vec![0.0; m * n]);
+        eq.eval(&x, &mut res, &mut jac);
+        for (r, &(a, b)) in eq.0.iter().enumerate() {
+            assert!((res[r] - (x[a] - x[b])).abs() < 1e-15);
+        }
+        for j in 0..n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[j] += 1e-6;
+            xm[j] -= 1e-6;
+            let (mut rp, mut rm, mut scratch) = (vec![0.0; m], vec![0.0; m], vec![0.0; m * n]);
+            eq.eval(&xp, &mut rp, &mut scratch);
+            eq.eval(&xm, &mut rm, &mut scratch);
+            for r in 0..m {
+                let fd = (rp[r] - rm[r]) / 2e-6;
+                assert!((fd - jac[r * n + j]).abs() < 1e-8, "∂c{r}/∂x{j}");
+            }
+        }
+        points += 1;
+    }
+    assert!(points >= 20, "checked {points} points");
 }

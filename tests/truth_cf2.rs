@@ -23,50 +23,32 @@ use polyfeat::filter::iekf::{
     project, project_with_prior, CfLift, Information, Normalisation, ProjectionConfig,
 };
 use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
-use polyfeat::filter::{Constraints, NoiseModel, PriorConfig};
+use polyfeat::filter::{Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
 use polyfeat::sim::{scenario, simulate, SegmentKind};
 
-/// Equalities `x[a] − x[b] = 0` over the CF state `[p1, n1, d1, p2, n2, d2]`.
-struct Equal {
-    pairs: Vec<(usize, usize)>,
-}
-
-impl Constraints for Equal {
-    fn len(&self) -> usize {
-        self.pairs.len()
-    }
-    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
-        jac.iter_mut().for_each(|v| *v = 0.0);
-        let n = x.len();
-        for (r, &(a, b)) in self.pairs.iter().enumerate() {
-            res[r] = x[a] - x[b];
-            jac[r * n + a] = 1.0;
-            jac[r * n + b] = -1.0;
-        }
-    }
-}
-
 /// e-f: f2 = f1 (a, b, c, d) and v2 − v1 along the gripper x axis (equal y and z).
-fn edge_face() -> Equal {
-    Equal {
-        pairs: vec![(10, 3), (11, 4), (12, 5), (13, 6), (8, 1), (9, 2)],
-    }
+fn edge_face() -> Equalities {
+    Equalities(vec![(10, 3), (11, 4), (12, 5), (13, 6), (8, 1), (9, 2)])
 }
 
 /// v2 = v1 (faces free).
-fn same_vertex() -> Equal {
-    Equal {
-        pairs: vec![(7, 0), (8, 1), (9, 2)],
-    }
+fn same_vertex() -> Equalities {
+    Equalities(vec![(7, 0), (8, 1), (9, 2)])
 }
 
 /// v2 = v1 and f2 = f1: the new EC is the old one (a false alarm).
-fn same_contact() -> Equal {
-    Equal {
-        pairs: vec![(7, 0), (8, 1), (9, 2), (10, 3), (11, 4), (12, 5), (13, 6)],
-    }
+fn same_contact() -> Equalities {
+    Equalities(vec![
+        (7, 0),
+        (8, 1),
+        (9, 2),
+        (10, 3),
+        (11, 4),
+        (12, 5),
+        (13, 6),
+    ])
 }
 
 /// Re-linearise every block's noise Jacobians at the projection onto the primitive
@@ -144,7 +126,7 @@ fn edge_face_beats_independent_and_same_vertex_in_cf2() {
         let norm = Normalisation::new(&post.kinds);
         let cfgp = ProjectionConfig::default();
         let free = project(&info, &lift, &norm, &[], &post.lin, &cfgp).expect("independent");
-        let ev = |c: &Equal| {
+        let ev = |c: &Equalities| {
             let p = project(&info, &lift, &norm, &[c], &free.x, &cfgp).expect("projection");
             assert!(p.converged, "seed {seed}: projection did not converge");
             p

@@ -28,6 +28,29 @@ pub trait Constraints: Send + Sync {
     }
 }
 
+/// Equalities `x[a] = x[b]`, one per pair: the simplest reduction (a vertex or a face
+/// shared by two ECs) written as a Rust value; linear, so it has no curvature.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Equalities(pub Vec<(usize, usize)>);
+
+impl Constraints for Equalities {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for (r, &(a, b)) in self.0.iter().enumerate() {
+            res[r] = x[a] - x[b];
+            jac[r * n + a] = 1.0;
+            jac[r * n + b] = -1.0;
+        }
+    }
+    fn add_curvature(&self, _x: &[f64], _lambda: &[f64], _h: &mut nalgebra::DMatrix<f64>) -> bool {
+        true
+    }
+}
+
 pub mod consistency;
 pub mod cubature;
 pub mod iekf;
