@@ -326,20 +326,18 @@ impl<'a> Stacked<'a> {
         }
         (cv.select_rows(keep), cm.select_rows(keep))
     }
-    /// `Σ λ_r ∇²c_r` of every set into `h` (`lambda` over all stacked rows); `false`
-    /// when a set with a non-zero multiplier does not provide its curvature.
-    fn add_curvature(&self, x: &[f64], lambda: &[f64], h: &mut DMatrix<f64>) -> bool {
+    /// `Σ λ_r ∇²c_r` of the sets that provide their curvature into `h` (`lambda` over
+    /// all stacked rows).
+    fn add_curvature(&self, x: &[f64], lambda: &[f64], h: &mut DMatrix<f64>) {
         let mut o = 0;
-        let mut all = true;
         for s in &self.sets {
             let l = s.len();
             let lam = &lambda[o..o + l];
             if lam.iter().any(|v| *v != 0.0) {
-                all &= s.add_curvature(x, lam, h);
+                s.add_curvature(x, lam, h);
             }
             o += l;
         }
-        all
     }
     fn eval(&mut self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
         let mut o = 0;
@@ -616,29 +614,34 @@ fn minimise(
         // data prefer another length (the projections of the bench run took 20.6
         // iterations on average, 123 of 977 hit the cap; now 11.7, 23 of 614). Where
         // it makes H indefinite, the Gauss–Newton H alone.
-        let hl = match &lam_full {
+        // (The factor that proves it positive definite is the undamped step's.)
+        let (hl, hl_factor) = match &lam_full {
             Some(l) => {
                 let mut h = hess.clone();
                 st.add_curvature(x.as_slice(), l, &mut h);
-                if h.clone().cholesky().is_some() {
-                    h
-                } else {
-                    hess.clone()
+                match h.clone().cholesky() {
+                    Some(c) => (h, Some(c)),
+                    None => (hess.clone(), None),
                 }
             }
-            None => hess.clone(),
+            None => (hess.clone(), None),
         };
         let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>), FilterError> {
-            let mut h = hl.clone();
-            if damping > 0.0 {
-                for i in 0..nx {
-                    h[(i, i)] *= 1.0 + damping;
+            let hc = match (&hl_factor, damping > 0.0) {
+                (Some(c), false) => c.clone(),
+                _ => {
+                    let mut h = hl.clone();
+                    if damping > 0.0 {
+                        for i in 0..nx {
+                            h[(i, i)] *= 1.0 + damping;
+                        }
+                    }
+                    h.cholesky().ok_or(FilterError::NotPositiveDefinite {
+                        what: "IEKF information",
+                        dim: nx,
+                    })?
                 }
-            }
-            let hc = h.cholesky().ok_or(FilterError::NotPositiveDefinite {
-                what: "IEKF information",
-                dim: nx,
-            })?;
+            };
             // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
             let mut lg = grad.clone();
             hc.l_dirty().solve_lower_triangular_mut(&mut lg);
