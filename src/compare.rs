@@ -156,11 +156,14 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
 }
 
 /// The paper's Fig. 5 table: parameter, real value, estimate, 2σ (lengths in mm, as
-/// the paper prints them).
+/// the paper prints them). One entry is not the printed digit: the paper prints
+/// `c1 = 1`, the rounding of the unit normal's third component; with its `a1 = 0.0024`
+/// and `b1 = 0.0040` that component is `√(1 − a1² − b1²) = 0.999 989 12`, an error
+/// of 1.1e-5 (compared against the printed 1, no estimate could beat the paper's c1).
 pub const PAPER_FIG5: [(&str, f64, f64, f64); 12] = [
     ("a1", 0.0, 0.0024, 0.0017),
     ("b1", 0.0, 0.0040, 0.00008),
-    ("c1", 1.0, 1.0, 0.00006),
+    ("c1", 1.0, 0.999_989_12, 0.00006),
     ("d1", 680.0, 684.2, 6.5211),
     ("px1", 125.0, 130.136, 1.3551),
     ("py1", 125.0, 126.4425, 1.1649),

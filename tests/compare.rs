@@ -296,6 +296,17 @@ fn fig5_rows_use_the_matched_features() {
     assert!((d1.paper_error() - 4.2).abs() < 1e-9);
 }
 
+/// The paper prints its floor normal as (0.0024, 0.0040, 1): the third component is
+/// the rounding of a unit vector's, so its error is what the first two imply.
+#[test]
+fn paper_c1_is_the_unit_normal_component_its_a1_and_b1_imply() {
+    let get = |p: &str| PAPER_FIG5.iter().find(|r| r.0 == p).copied().unwrap();
+    let (a1, b1, c1) = (get("a1").2, get("b1").2, get("c1").2);
+    assert!((a1 * a1 + b1 * b1 + c1 * c1 - 1.0).abs() < 1e-9);
+    // Still 1 to the four decimals the paper prints.
+    assert_eq!(format!("{c1:.4}"), "1.0000");
+}
+
 #[test]
 fn transitions_seen_matches_cf_changes_and_reports_spurious_ones() {
     let mut s = shuffled();
