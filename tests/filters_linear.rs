@@ -213,6 +213,80 @@ fn laplace_evidence_is_exact_for_linear_gaussian_models() {
     assert_eq!(checked, 20);
 }
 
+/// The power likelihood `L^τ` of a linear-Gaussian model: the projection is the exact
+/// posterior with the noise covariance `R/τ`, and its evidence is
+/// `log ∫ L^τ p dx = log N(y; H x₀, H P₀ Hᵀ + R/τ) + c`, with
+/// `c = log[(2π)^{−mτ/2} |R|^{−τ/2}] − log[(2π)^{−m/2} |R/τ|^{−1/2}]` (the constant
+/// by which `L^τ` differs from the Gaussian density with covariance `R/τ`).
+#[test]
+fn tempered_projection_is_the_power_posterior_in_closed_form() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut checked = 0;
+    for case in 0..20 {
+        let tau = [0.5, 0.3, 0.8, 1.0][case % 4];
+        let n = rng.random_range(2..6);
+        let lift = LinearLift {
+            a: random_spd(&mut rng, n, 1.0),
+            b: random_vec(&mut rng, n, 1.0),
+        };
+        let x0 = random_vec(&mut rng, n, 1.0);
+        let p0 = random_spd(&mut rng, n, 2.0);
+        let (post, hs, ys, rs) = linear_nmskf(&mut rng, &lift, &x0, &p0, 5);
+        let info = Information::from_posterior(&post)
+            .and_then(|i| i.tempered(tau))
+            .expect("information");
+        let proj = project(
+            &info,
+            &lift,
+            &NoConstraint,
+            &[],
+            &x0,
+            &ProjectionConfig::default(),
+        )
+        .expect("projection");
+        let ha = &hs * &lift.a;
+        let rt = &rs / tau;
+        let m = ys.len() as f64;
+        let ld_r = rs.clone().cholesky().unwrap().ln_determinant();
+        let ld_rt = rt.clone().cholesky().unwrap().ln_determinant();
+        let c = -0.5 * m * tau * (2.0 * std::f64::consts::PI).ln() - 0.5 * tau * ld_r
+            + 0.5 * m * (2.0 * std::f64::consts::PI).ln()
+            + 0.5 * ld_rt;
+        let exact = log_gauss(
+            &ys,
+            &(&hs * (&lift.a * &x0 + &lift.b)),
+            &(&ha * &p0 * ha.transpose() + &rt),
+        ) + c;
+        let rel = (proj.log_evidence - exact).abs() / exact.abs().max(1.0);
+        assert!(rel <= 1e-9, "τ = {tau}: {} vs {exact}", proj.log_evidence);
+        let ri = rt.clone().try_inverse().unwrap();
+        let p0i = p0.clone().try_inverse().unwrap();
+        let pp = (&p0i + ha.transpose() * &ri * &ha).try_inverse().unwrap();
+        let xp = &pp * (&p0i * &x0 + ha.transpose() * &ri * (&ys - &hs * &lift.b));
+        assert!((&proj.x - &xp).amax() < 1e-8 * (1.0 + xp.amax()));
+        assert!((&proj.cov - &pp).amax() < 1e-8 * (1.0 + pp.amax()));
+        checked += 1;
+    }
+    assert_eq!(checked, 20);
+    // Outside (0, 1] the setting is refused.
+    let (post, ..) = linear_nmskf(
+        &mut rng,
+        &LinearLift {
+            a: DMatrix::identity(2, 2),
+            b: DVector::zeros(2),
+        },
+        &DVector::zeros(2),
+        &DMatrix::identity(2, 2),
+        1,
+    );
+    for bad in [0.0, -1.0, 1.5, f64::NAN] {
+        assert!(Information::from_posterior(&post)
+            .unwrap()
+            .tempered(bad)
+            .is_err());
+    }
+}
+
 #[test]
 fn laplace_evidence_with_a_linear_reduction_equals_the_conditional_prior_marginal() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);

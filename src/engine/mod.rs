@@ -100,6 +100,17 @@ pub struct EngineConfig {
     /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
     /// formations nor helped the recognition).
     pub second_order: bool,
+    /// Power `τ` of the likelihood in the IEKF projections and their evidence (the
+    /// power posterior, see [`Information::tempered`]; `1` is plain Bayes). The
+    /// contact models leave friction out of the wrench noise's structure: its misfit
+    /// is coherent over seconds, and counted as independent per sample it buys
+    /// evidence for models that absorb it (a far vertex as a moment generator, a
+    /// tilted wall, unreduced contacts). Over 40 seeds of each built-in scenario
+    /// (`cargo run --release --example pipeline_seeds 40`), 0.5 against 1: the paper's
+    /// parameter counts at the right cube transitions 33 against 26 runs, clean runs
+    /// 30 and 39 against 25 and 38, spurious CF changes 14 and 7 against 19 and 11;
+    /// 0.3 and 0.2 added spurious changes again.
+    pub likelihood_tempering: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
 }
@@ -124,6 +135,7 @@ impl Default for EngineConfig {
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
+            likelihood_tempering: 0.5,
             projection: ProjectionConfig::default(),
         }
     }
@@ -610,7 +622,7 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?;
+        let info = Information::from_posterior(&post)?.tempered(self.cfg.likelihood_tempering)?;
         let (base, bm, bc) = self.base_overlay(cf);
         let identity = self.identity(cf);
         let t = cf.template;
@@ -865,7 +877,7 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?;
+        let info = Information::from_posterior(&post)?.tempered(self.cfg.likelihood_tempering)?;
         let (base, mut merges, mut created) = self.base_overlay(cf);
         let mut extra: Vec<Instance> = Vec::new();
         for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
@@ -1468,7 +1480,9 @@ fn decide(
         }
         let kinds = kinds_of(lib, c.cf.template);
         let post = c.cf.nmskf.posterior();
-        let Ok(info) = Information::from_posterior(&post) else {
+        let Ok(info) = Information::from_posterior(&post)
+            .and_then(|i| i.tempered(eng.cfg.likelihood_tempering))
+        else {
             continue;
         };
         let Ok(pr) = project(

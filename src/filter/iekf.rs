@@ -18,6 +18,13 @@
 //! (eq. 29) for both the posterior mass and the prior normaliser:
 //! `log p(z|M) = log p_NMSKF + c₀ − F(x̂) − ½ log det(TᵀHT) + F₀(x_m) + ½ log det(T_mᵀP₀⁻¹T_m)`,
 //! exact for a linear-Gaussian model.
+//!
+//! **Power likelihood** ([`Information::tempered`]). The data may enter as `L^τ`,
+//! `0 < τ ≤ 1` (generalised Bayes for a misspecified model: Grünwald's learning rate,
+//! the power posterior): `Λ`, `η` and the log-likelihood constant are scaled by `τ`,
+//! and the estimate, its covariance and the evidence are those of `L^τ p(x)`. A model
+//! error that is coherent over many samples, such as the friction a contact model
+//! leaves out, is then counted as `1/τ` fewer independent observations.
 
 use super::nmskf::LiftedPosterior;
 use super::{Constraints, FilterError};
@@ -212,6 +219,25 @@ fn spd_inverse_logdet(
 }
 
 impl Information {
+    /// The power likelihood `L^τ` (see the module docs): `Λ`, `η`, `c₀` and
+    /// `log p_NMSKF(z)` scaled by `τ`. `τ = 1` leaves the information unchanged; a
+    /// `τ` outside `(0, 1]` is an error.
+    pub fn tempered(mut self, tau: f64) -> Result<Self, FilterError> {
+        if !(tau > 0.0 && tau <= 1.0) {
+            return Err(FilterError::InvalidSetting {
+                what: "likelihood tempering",
+                value: tau,
+            });
+        }
+        if tau < 1.0 {
+            self.lambda *= tau;
+            self.eta *= tau;
+            self.c0 *= tau;
+            self.log_evidence *= tau;
+        }
+        Ok(self)
+    }
+
     /// Data information of a lifted posterior.
     pub fn from_posterior(post: &LiftedPosterior) -> Result<Self, FilterError> {
         let (pi, ld) = spd_inverse_logdet(&post.p, "NMSKF posterior covariance")?;

@@ -87,6 +87,14 @@ pub enum FilterError {
         /// Number of ECs in the formation.
         n: usize,
     },
+    /// A setting outside its range.
+    #[error("{what} must lie in (0, 1], found {value}")]
+    InvalidSetting {
+        /// Which setting.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// Sizes do not agree.
     #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
     Dimension {
