@@ -111,6 +111,15 @@ pub struct EngineConfig {
     /// 30 and 39 against 25 and 38, spurious CF changes 14 and 7 against 19 and 11;
     /// 0.3 and 0.2 added spurious changes again.
     pub likelihood_tempering: f64,
+    /// Support of the vertex prior, in prior standard deviations: a model whose
+    /// estimate puts an object vertex (v-f) farther than this from its prior mean
+    /// (Mahalanobis distance under the V-A prior, `σ_p = l`) is listed with its
+    /// evidence but not selected. A vertex of the held object 1.75 m from the gripper
+    /// when the library declares `l = 0.25 m` is no object of that library but a
+    /// moment generator for wrench residuals the contact models leave unexplained
+    /// (friction moments in f-f on `cube_in_corner` seed 1: v3 6 m away, selected
+    /// over the true model).
+    pub vertex_prior_support: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
 }
@@ -136,6 +145,7 @@ impl Default for EngineConfig {
             friction: 0.2,
             second_order: false,
             likelihood_tempering: 0.5,
+            vertex_prior_support: 7.0,
             projection: ProjectionConfig::default(),
         }
     }
@@ -340,6 +350,27 @@ struct Engine<'a> {
     model_vertices: BTreeMap<String, VertexReport>,
     model_faces: BTreeMap<String, FaceReport>,
     model_created: Vec<Created>,
+}
+
+/// Whether every object vertex of the model (the vertex of each v-f EC) lies within
+/// `k` prior standard deviations of its prior mean (Mahalanobis distance under the
+/// primitive prior); see [`EngineConfig::vertex_prior_support`].
+fn vertices_within_prior(kinds: &[EcKind], x: &DVector<f64>, info: &Information, k: f64) -> bool {
+    let mut o = 0;
+    for kind in kinds {
+        let np = kind.model().n_params();
+        if *kind == EcKind::VertexFace && o + 3 <= x.len() && o + 3 <= info.prior_x.len() {
+            let d = x.rows(o, 3) - info.prior_x.rows(o, 3);
+            let p = info.prior_px.view((o, o), (3, 3)).into_owned();
+            if let Some(c) = p.cholesky() {
+                if d.dot(&c.solve(&d)) > k * k {
+                    return false;
+                }
+            }
+        }
+        o += np;
+    }
+    true
 }
 
 fn kinds_of(lib: &CompiledLibrary, t: TemplateId) -> Vec<EcKind> {
@@ -783,7 +814,13 @@ impl<'a> Engine<'a> {
             let red = ri.and_then(|ri| red_sets[pi][ri].as_ref());
             starts.push((key.clone(), p.x.clone(), p.prior_normaliser));
             evidence.insert(key.clone(), p.log_evidence);
-            if best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+            let supported = vertices_within_prior(
+                &kinds_of(self.lib, t),
+                &p.x,
+                &info,
+                self.cfg.vertex_prior_support,
+            );
+            if supported && best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
                     red.map(|(s, i)| (s.clone(), i.name.clone())),
@@ -1849,6 +1886,41 @@ mod tests {
                 .expect("contact");
         }
         f
+    }
+
+    /// The support test is the Mahalanobis distance under the V-A prior (`σ_p = l`,
+    /// independent axes): a vertex `k σ_p` from the gripper along any direction is in
+    /// the support up to `k = 7`, and a vertex of the second contact counts too.
+    #[test]
+    fn vertices_beyond_the_prior_support_are_flagged() {
+        let l = PriorConfig::default().length_scale;
+        let f = cf(&[
+            ([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.68),
+            ([0.0, 0.0, 0.0], [-1.0, 0.0, 0.0], -1.0),
+        ]);
+        let info = Information::from_posterior(&f.posterior()).expect("information");
+        let kinds = [EcKind::VertexFace, EcKind::VertexFace];
+        let mut checked = 0;
+        for (dir, k, inside) in [
+            ([1.0, 0.0, 0.0], 6.9, true),
+            ([0.0, 0.6, 0.8], 6.9, true),
+            ([0.0, 0.0, -1.0], 7.1, false),
+            ([0.6, -0.8, 0.0], 7.1, false),
+        ] {
+            for ec in 0..2 {
+                let mut x = info.prior_x.clone();
+                for j in 0..3 {
+                    x[7 * ec + j] += dir[j] * k * l;
+                }
+                assert_eq!(
+                    vertices_within_prior(&kinds, &x, &info, 7.0),
+                    inside,
+                    "EC {ec}, {k} σ along {dir:?}"
+                );
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 8);
     }
 
     #[test]
