@@ -213,8 +213,9 @@ fn laplace_evidence_is_exact_for_linear_gaussian_models() {
     assert_eq!(checked, 20);
 }
 
-/// The power likelihood `L^τ` of a linear-Gaussian model: the projection is the exact
-/// posterior with the noise covariance `R/τ`, and its evidence is
+/// The power likelihood `L^τ` of a linear-Gaussian model: the projection's estimate is
+/// the exact posterior mean with the noise covariance `R/τ`, its covariance the plain
+/// posterior's (noise `R`), and its evidence is
 /// `log ∫ L^τ p dx = log N(y; H x₀, H P₀ Hᵀ + R/τ) + c`, with
 /// `c = log[(2π)^{−mτ/2} |R|^{−τ/2}] − log[(2π)^{−m/2} |R/τ|^{−1/2}]` (the constant
 /// by which `L^τ` differs from the Gaussian density with covariance `R/τ`).
@@ -259,12 +260,16 @@ fn tempered_projection_is_the_power_posterior_in_closed_form() {
         ) + c;
         let rel = (proj.log_evidence - exact).abs() / exact.abs().max(1.0);
         assert!(rel <= 1e-9, "τ = {tau}: {} vs {exact}", proj.log_evidence);
+        // The estimate is the power posterior's (noise R/τ)...
         let ri = rt.clone().try_inverse().unwrap();
         let p0i = p0.clone().try_inverse().unwrap();
         let pp = (&p0i + ha.transpose() * &ri * &ha).try_inverse().unwrap();
         let xp = &pp * (&p0i * &x0 + ha.transpose() * &ri * (&ys - &hs * &lift.b));
         assert!((&proj.x - &xp).amax() < 1e-8 * (1.0 + xp.amax()));
-        assert!((&proj.cov - &pp).amax() < 1e-8 * (1.0 + pp.amax()));
+        // ... and the covariance the plain posterior's (noise R).
+        let ri1 = rs.clone().try_inverse().unwrap();
+        let pp1 = (&p0i + ha.transpose() * &ri1 * &ha).try_inverse().unwrap();
+        assert!((&proj.cov - &pp1).amax() < 1e-8 * (1.0 + pp1.amax()));
         checked += 1;
     }
     assert_eq!(checked, 20);

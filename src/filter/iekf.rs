@@ -22,9 +22,12 @@
 //! **Power likelihood** ([`Information::tempered`]). The data may enter as `L^τ`,
 //! `0 < τ ≤ 1` (generalised Bayes for a misspecified model: Grünwald's learning rate,
 //! the power posterior): `Λ`, `η` and the log-likelihood constant are scaled by `τ`,
-//! and the estimate, its covariance and the evidence are those of `L^τ p(x)`. A model
-//! error that is coherent over many samples, such as the friction a contact model
-//! leaves out, is then counted as `1/τ` fewer independent observations.
+//! and the estimate and the evidence are those of `L^τ p(x)`. A model error that is
+//! coherent over many samples, such as the friction a contact model leaves out, is
+//! then counted as `1/τ` fewer independent observations. The reported covariance is
+//! the Laplace covariance of `L p(x)` at that estimate (the data counted once per
+//! sample): on the simulator the power posterior's own, `1/τ` wider in variance,
+//! was wider than the errors it covers.
 
 use super::nmskf::LiftedPosterior;
 use super::{Constraints, FilterError};
@@ -201,6 +204,8 @@ pub struct Information {
     /// Primitive prior covariance.
     pub prior_px: DMatrix<f64>,
     prior_info: DMatrix<f64>,
+    /// The power `τ` of the likelihood (1 unless [`Information::tempered`]).
+    tempering: f64,
 }
 
 fn spd_inverse_logdet(
@@ -234,6 +239,7 @@ impl Information {
             self.eta *= tau;
             self.c0 *= tau;
             self.log_evidence *= tau;
+            self.tempering *= tau;
         }
         Ok(self)
     }
@@ -271,6 +277,7 @@ impl Information {
             prior_x: post.prior_x.clone(),
             prior_px: post.prior_px.clone(),
             prior_info,
+            tempering: 1.0,
         })
     }
 }
@@ -857,18 +864,27 @@ pub fn project_with_prior(
     } = minimise(info, lift, true, &mut st, x_init, cfg)?;
     let a = t.transpose() * &hess * &t;
     let ld_a = log_det_spd(&a, "IEKF information on the constraint manifold")?;
-    let cov =
-        if t.ncols() > 0 {
-            let ai = a.clone().cholesky().map(|c| c.inverse()).ok_or(
-                FilterError::NotPositiveDefinite {
-                    what: "IEKF information on the constraint manifold",
-                    dim: t.ncols(),
-                },
-            )?;
-            &t * ai * t.transpose()
-        } else {
-            DMatrix::zeros(nx, nx)
-        };
+    // The reported covariance counts the data once per sample: with a power
+    // likelihood, the Hessian of its data part divided by τ (the estimate and the
+    // evidence stay the power posterior's).
+    let a_cov = if info.tempering < 1.0 {
+        let h = (&hess - &info.prior_info) / info.tempering + &info.prior_info;
+        t.transpose() * h * &t
+    } else {
+        a.clone()
+    };
+    let cov = if t.ncols() > 0 {
+        let ai = a_cov
+            .cholesky()
+            .map(|c| c.inverse())
+            .ok_or(FilterError::NotPositiveDefinite {
+                what: "IEKF information on the constraint manifold",
+                dim: t.ncols(),
+            })?;
+        &t * ai * t.transpose()
+    } else {
+        DMatrix::zeros(nx, nx)
+    };
     let cov = (&cov + cov.transpose()) * 0.5;
     // Prior normaliser on the manifold.
     let prior_normaliser = match prior_normaliser {
