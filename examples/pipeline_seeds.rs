@@ -55,6 +55,7 @@ fn main() {
             let seen = transitions_seen(model, &sim.truth, cfg.snis_window);
             let timely = |t: &(usize, Option<usize>)| t.1.is_some_and(|s| s <= t.0 + LATE);
             let hits = seen.transitions.iter().filter(|t| t.1.is_some()).count();
+            let mut not_strict: Vec<String> = Vec::new();
             let timely_hits = seen.transitions.iter().filter(|t| timely(t)).count();
             for &(t, hit) in &seen.transitions {
                 let settled = sim
@@ -69,6 +70,18 @@ fn main() {
                         && d.sample <= settled + 6
                 });
                 strict += usize::from(hit.is_some() && detected);
+                if !(hit.is_some() && detected) {
+                    // The first transition decision after the true transition.
+                    let first = model
+                        .decisions
+                        .iter()
+                        .find(|d| d.what == "transition" && d.sample + cfg.snis_window >= t)
+                        .map(|d| d.sample as i64 - settled as i64);
+                    not_strict.push(match first {
+                        Some(dd) => format!("{t} ({dd:+} after the transient)"),
+                        None => format!("{t} (none)"),
+                    });
+                }
             }
             matched += hits;
             in_time += timely_hits;
@@ -132,6 +145,12 @@ fn main() {
                 })
                 .collect();
             println!("{name} {seed} ({dt:.2} s): {}", seq.join(" "));
+            if !not_strict.is_empty() {
+                println!(
+                    "    not detected within 6 samples after the transient: {}",
+                    not_strict.join(", ")
+                );
+            }
             if !missed.is_empty() || !seen.spurious.is_empty() {
                 println!(
                     "    missed or late {:?}, spurious {:?}",
