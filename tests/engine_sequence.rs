@@ -3,9 +3,7 @@
 //! the CF sequence with a contact gain, a contact loss and a free-space gap, the
 //! paper's e-f reduction (8 parameters), and the transition times.
 //!
-//! Only the seeds listed (17 of the first 20) are recognised today; the full validation of
-//! issue 4 over 20 seeds is not met yet (seeds 10, 13 and 15 add a spurious contact or
-//! detect a transition late), and this test guards what works.
+//! All of the first 20 seeds, each transition at most 6 samples after its transient.
 
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
@@ -20,8 +18,8 @@ fn contact_loss_sequence_is_recognised() {
         .expect("shipped library loads");
     let cfg = EngineConfig::from_library(&lib);
     let mut checked = 0;
-    let seeds = [0u64, 1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 14, 16, 17, 18, 19];
-    for seed in seeds {
+    let seeds: Vec<u64> = (0..20).collect();
+    for &seed in &seeds {
         let sim = simulate(&scenario("contact_loss").unwrap(), seed).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
         // Recognised: consecutive segments of the same formation merged, transients out.
@@ -51,21 +49,29 @@ fn contact_loss_sequence_is_recognised() {
             "seed {seed}"
         );
         assert_eq!(seq[2].2, 8, "seed {seed}: e-f parameters");
-        // Truth: the start of each change of contacts (transient included).
-        let mut truth: Vec<usize> = Vec::new();
+        // Truth: the start of each change of contacts (transient included) and the
+        // first sample after its transient.
+        let mut truth: Vec<(usize, usize)> = Vec::new();
         let mut prev: Option<&Vec<polyfeat::sim::TruthContact>> = None;
         for s in &sim.truth.segments {
             if prev != Some(&s.contacts) {
-                truth.push(s.start);
+                let settled = sim
+                    .truth
+                    .segments
+                    .iter()
+                    .find(|g| g.start >= s.start && g.kind != polyfeat::sim::SegmentKind::Transient)
+                    .map_or(s.start, |g| g.start);
+                truth.push((s.start, settled));
             }
             prev = Some(&s.contacts);
         }
         assert_eq!(truth.len(), seq.len(), "seed {seed}");
-        for (i, (t, s)) in truth.iter().zip(&seq).enumerate().skip(1) {
-            let d = (s.1 as i64 - *t as i64).abs();
+        // Issue 4: each transition recognised at most 6 samples after the true one's
+        // transient (and not before the SNIS window that detects it).
+        for (i, ((t, settled), s)) in truth.iter().zip(&seq).enumerate().skip(1) {
             assert!(
-                d <= 10,
-                "seed {seed}: transition {i} at {} vs true {t}",
+                s.1 + cfg.snis_window >= *t && s.1 <= settled + 6,
+                "seed {seed}: transition {i} at {} vs true {t} (transient until {settled})",
                 s.1
             );
         }

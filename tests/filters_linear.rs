@@ -160,6 +160,7 @@ fn linear_nmskf(
         prior_px: p0.clone(),
         lin: x0.clone(),
         log_evidence: ll,
+        pose_information: None,
     };
     (post, hs, ys, rs)
 }

@@ -70,6 +70,7 @@ fn information(m: &Vector3<f64>, sigma: f64) -> Information {
         prior_px: DMatrix::identity(3, 3) * 100.0,
         lin: DVector::zeros(3),
         log_evidence: 0.0,
+        pose_information: None,
     };
     Information::from_posterior(&post).expect("information")
 }

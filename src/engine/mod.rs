@@ -100,16 +100,29 @@ pub struct EngineConfig {
     /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
     /// formations nor helped the recognition).
     pub second_order: bool,
+    /// Weight `ρ` of the geometric information that does not come from the pose
+    /// equations (see [`Information::discount_wrench`]): the IEKF projections and
+    /// their evidence use `Λ_pose + ρ (Λ − Λ_pose)`. The pose equations are exact in
+    /// the lift and independent of any force model; what the wrench adds about the
+    /// geometry (where along an edge or in a face a contact sits, the tilt of a wall
+    /// the motion does not reveal) rests on the friction model, whose misfit is
+    /// coherent over seconds and, counted at face value, bought evidence for models
+    /// that absorb it (a far vertex as a moment generator, a tilted wall, unreduced
+    /// contacts). Over 40 seeds of each built-in scenario (`cargo run --release
+    /// --example pipeline_seeds 40`), 0.3 against 1 (with `likelihood_tempering` 0.5,
+    /// the previous default): on contact loss every one of the 200 transitions within 6
+    /// samples after its transient and no spurious CF change (against 197 and 7), 40
+    /// clean runs (39); on the cube the paper's parameter counts at the right
+    /// transitions on 37 runs (34), clean runs 31 (31), spurious CF changes 25 (14,
+    /// most of them in two derailed runs); the median run is ≈ 15 % slower. 0.2 and
+    /// 0.5 gave more spurious cube changes.
+    pub wrench_information: f64,
     /// Power `τ` of the likelihood in the IEKF projections and their evidence (the
-    /// power posterior, see [`Information::tempered`]; `1` is plain Bayes). The
-    /// contact models leave friction out of the wrench noise's structure: its misfit
-    /// is coherent over seconds, and counted as independent per sample it buys
-    /// evidence for models that absorb it (a far vertex as a moment generator, a
-    /// tilted wall, unreduced contacts). Over 40 seeds of each built-in scenario
-    /// (`cargo run --release --example pipeline_seeds 40`), 0.5 against 1: the paper's
-    /// parameter counts at the right cube transitions 33 against 26 runs, clean runs
-    /// 30 and 39 against 25 and 38, spurious CF changes 14 and 7 against 19 and 11;
-    /// 0.3 and 0.2 added spurious changes again.
+    /// power posterior, see [`Information::tempered`]; `1`, the default, is plain
+    /// Bayes). A uniform discount of all the data's information: 0.5 against 1 (with
+    /// no wrench discount) gave the paper's parameter counts at the right cube
+    /// transitions on 33 against 26 of 40 runs; on top of `wrench_information` 0.3 it
+    /// added contact-loss spurious changes (12 of 40 runs) and is left at 1.
     pub likelihood_tempering: f64,
     /// Support of the vertex prior, in prior standard deviations: a model whose
     /// estimate puts an object vertex (v-f) farther than this from its prior mean
@@ -144,7 +157,8 @@ impl Default for EngineConfig {
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
-            likelihood_tempering: 0.5,
+            likelihood_tempering: 1.0,
+            wrench_information: 0.3,
             vertex_prior_support: 7.0,
             projection: ProjectionConfig::default(),
         }
@@ -653,7 +667,9 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?.tempered(self.cfg.likelihood_tempering)?;
+        let info = Information::from_posterior(&post)?
+            .discount_wrench(&post, self.cfg.wrench_information)?
+            .tempered(self.cfg.likelihood_tempering)?;
         let (base, bm, bc) = self.base_overlay(cf);
         let identity = self.identity(cf);
         let t = cf.template;
@@ -914,7 +930,9 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?.tempered(self.cfg.likelihood_tempering)?;
+        let info = Information::from_posterior(&post)?
+            .discount_wrench(&post, self.cfg.wrench_information)?
+            .tempered(self.cfg.likelihood_tempering)?;
         let (base, mut merges, mut created) = self.base_overlay(cf);
         let mut extra: Vec<Instance> = Vec::new();
         for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
@@ -1518,6 +1536,7 @@ fn decide(
         let kinds = kinds_of(lib, c.cf.template);
         let post = c.cf.nmskf.posterior();
         let Ok(info) = Information::from_posterior(&post)
+            .and_then(|i| i.discount_wrench(&post, eng.cfg.wrench_information))
             .and_then(|i| i.tempered(eng.cfg.likelihood_tempering))
         else {
             continue;

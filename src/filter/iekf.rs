@@ -19,6 +19,15 @@
 //! `log p(z|M) = log p_NMSKF + c₀ − F(x̂) − ½ log det(TᵀHT) + F₀(x_m) + ½ log det(T_mᵀP₀⁻¹T_m)`,
 //! exact for a linear-Gaussian model.
 //!
+//! **Wrench information** ([`Information::discount_wrench`]). The NMSKF also keeps the
+//! information of its pose equations alone, `Λ_pose = Σ Hᵀ R⁻¹ H` (exact: they are
+//! linear in the lift). What the rest of `Λ` says about the geometry comes from the
+//! wrench equations and rests on the friction model (where along an edge a contact
+//! sits, the tilt of a wall that the motion does not reveal); the projection may
+//! weigh it by `ρ`: `Λ_pose + ρ (Λ − Λ_pose)`, a convex combination of two positive
+//! semi-definite matrices, and likewise `η`. The estimate, its covariance and the
+//! evidence are those of the weighted information.
+//!
 //! **Power likelihood** ([`Information::tempered`]). The data may enter as `L^τ`,
 //! `0 < τ ≤ 1` (generalised Bayes for a misspecified model: Grünwald's learning rate,
 //! the power posterior): `Λ`, `η` and the log-likelihood constant are scaled by `τ`,
@@ -241,6 +250,34 @@ impl Information {
             self.log_evidence *= tau;
             self.tempering *= tau;
         }
+        Ok(self)
+    }
+
+    /// Weigh the information that does not come from the pose equations by `ρ ∈ [0, 1]`:
+    /// `Λ = Λ_pose + ρ (Λ − Λ_pose)` and likewise `η` (see the module docs). No change
+    /// when the posterior does not track its pose information or `ρ = 1`; a `ρ`
+    /// outside `[0, 1]` is an error.
+    pub fn discount_wrench(
+        mut self,
+        post: &LiftedPosterior,
+        rho: f64,
+    ) -> Result<Self, FilterError> {
+        if !(0.0..=1.0).contains(&rho) {
+            return Err(FilterError::InvalidSetting {
+                what: "weight of the wrench information",
+                value: rho,
+            });
+        }
+        let Some((lp, ep)) = &post.pose_information else {
+            return Ok(self);
+        };
+        if rho == 1.0 || lp.nrows() != self.lambda.nrows() {
+            return Ok(self);
+        }
+        // ρ Λ + (1 − ρ) Λ_pose: a convex combination of two positive semi-definite
+        // matrices, so no clamping is needed.
+        self.lambda = &self.lambda * rho + lp * (1.0 - rho);
+        self.eta = &self.eta * rho + ep * (1.0 - rho);
         Ok(self)
     }
 

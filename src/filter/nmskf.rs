@@ -47,6 +47,12 @@
 //! offset to metres). The number of wrench coordinates, hence the `6 − r` tested rows
 //! that reveal a gain, is unchanged.
 //!
+//! **Pose information.** Beside the joint posterior the filter accumulates the
+//! information of the pose rows alone, `Σ Hᵀ R⁻¹ H` and `Σ Hᵀ R⁻¹ y` with the rows'
+//! joint noise `A Σ_pose Aᵀ` ([`LiftedPosterior::pose_information`]): the part of the
+//! data information that no force model enters (see
+//! [`Information::discount_wrench`](crate::filter::iekf::Information::discount_wrench)).
+//!
 //! **Face ties.** Once a model that puts two vertices on one face is selected, the two
 //! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
 //!
@@ -223,6 +229,9 @@ pub struct LiftedPosterior {
     pub lin: DVector<f64>,
     /// Accumulated `log p(z)` of the NMSKF.
     pub log_evidence: f64,
+    /// The pose equations' own information `(Σ Hᵀ R⁻¹ H, Σ Hᵀ R⁻¹ y)` in the lift, when
+    /// tracked (see [`Information::discount_wrench`](crate::filter::iekf::Information::discount_wrench)).
+    pub pose_information: Option<(DMatrix<f64>, DVector<f64>)>,
 }
 
 /// The NMSKF of one contact formation.
@@ -238,6 +247,11 @@ pub struct Nmskf {
     prior_p: DMatrix<f64>,
     /// Pairs of ECs whose faces are tied (see [`Nmskf::tie_faces`]).
     ties: Vec<(usize, usize)>,
+    /// The information of the pose equations alone, `Σ Hᵀ R⁻¹ H` and `Σ Hᵀ R⁻¹ y`
+    /// (exactly linear in the lift): the part of the data information that does not
+    /// depend on the wrench model.
+    pose_info: DMatrix<f64>,
+    pose_eta: DVector<f64>,
     log_evidence: f64,
     /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
     /// contact points for the friction model.
@@ -398,6 +412,8 @@ impl Nmskf {
             prior_mu: DVector::zeros(0),
             prior_p: DMatrix::zeros(0, 0),
             ties: Vec::new(),
+            pose_info: DMatrix::zeros(0, 0),
+            pose_eta: DVector::zeros(0),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
             mu_stats: (0.0, 0.0, 0),
@@ -488,6 +504,12 @@ impl Nmskf {
         pp.view_mut((off, off), (nl, nl)).copy_from(&p_b);
         self.prior_mu = pm;
         self.prior_p = pp;
+        let mut pi = DMatrix::zeros(n, n);
+        pi.view_mut((0, 0), (off, off)).copy_from(&self.pose_info);
+        self.pose_info = pi;
+        let mut pe = DVector::zeros(n);
+        pe.rows_mut(0, off).copy_from(&self.pose_eta);
+        self.pose_eta = pe;
         self.blocks.push(Block {
             kind,
             offset: off,
@@ -519,6 +541,12 @@ impl Nmskf {
             .clone()
             .remove_rows(b.offset, nl)
             .remove_columns(b.offset, nl);
+        self.pose_info = self
+            .pose_info
+            .clone()
+            .remove_rows(b.offset, nl)
+            .remove_columns(b.offset, nl);
+        self.pose_eta = self.pose_eta.clone().remove_rows(b.offset, nl);
         self.ties.retain(|&(a, b)| a != i && b != i);
         for t in self.ties.iter_mut() {
             t.0 -= usize::from(t.0 > i);
@@ -803,6 +831,8 @@ impl Nmskf {
             blocks,
             mu,
             p,
+            pose_info,
+            pose_eta,
             scratch: sc,
             ..
         } = self;
@@ -967,6 +997,56 @@ impl Nmskf {
             sc.span.push((b.offset, b.offset + nl));
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
             sc.a[i * 6..i * 6 + 6].copy_from_slice(dz.as_slice());
+        }
+        // The pose equations' own information: rows `H_i` with `H_i x′ = −c_i` and the
+        // noise `A Σ_pose Aᵀ` (correlated between the ECs through the one pose).
+        if k > 0 {
+            let sp = &cfg.noise.pose;
+            let mut rk = DMatrix::zeros(k, k);
+            for a in 0..k {
+                for b in 0..k {
+                    let (aa, ab) = (&sc.a[a * 6..a * 6 + 6], &sc.a[b * 6..b * 6 + 6]);
+                    let mut acc = 0.0;
+                    for q in 0..6 {
+                        for l in 0..6 {
+                            acc += aa[q] * sp[(q, l)] * ab[l];
+                        }
+                    }
+                    rk[(a, b)] = acc * if a == b { 1.0 + 1e-4 } else { 1.0 };
+                }
+            }
+            if let Some(ri) = rk.cholesky().map(|c| c.inverse()) {
+                // y_b = −c_b = row_b · µ_b − e0_b.
+                let mut y = vec![0.0; k];
+                for (bi, bb) in blocks.iter().enumerate() {
+                    let nl = bb.kind.model().n_lift();
+                    let row = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nl];
+                    let xl = &mu.as_slice()[bb.offset..bb.offset + nl];
+                    y[bi] = row.iter().zip(xl).map(|(r, x)| r * x).sum::<f64>() - sc.e0[bi];
+                }
+                for (ai, ba) in blocks.iter().enumerate() {
+                    let nla = ba.kind.model().n_lift();
+                    let ra = &sc.h[ai * n + ba.offset..ai * n + ba.offset + nla];
+                    let mut wy = 0.0;
+                    for (bi, bb) in blocks.iter().enumerate() {
+                        let w = ri[(ai, bi)];
+                        wy += w * y[bi];
+                        let nlb = bb.kind.model().n_lift();
+                        let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
+                        for (ia, va) in ra.iter().enumerate() {
+                            if *va == 0.0 {
+                                continue;
+                            }
+                            for (ib, vb) in rb.iter().enumerate() {
+                                pose_info[(ba.offset + ia, bb.offset + ib)] += w * va * vb;
+                            }
+                        }
+                    }
+                    for (ia, va) in ra.iter().enumerate() {
+                        pose_eta[ba.offset + ia] += va * wy;
+                    }
+                }
+            }
         }
         // Dense rows `uᵀ W (w − Σ φ̂_i G_i(x′_i))`: u a column of N (wrench equation,
         // value uᵀ W w since Nᵀ W Ĝ = 0) or a row of (W Ĝ)⁺ (sign constraint, value φ̂_i).
@@ -1529,6 +1609,7 @@ impl Nmskf {
             prior_px,
             lin,
             log_evidence: self.log_evidence,
+            pose_information: Some((self.pose_info.clone(), self.pose_eta.clone())),
         }
     }
 }

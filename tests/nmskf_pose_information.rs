@@ -1,0 +1,113 @@
+//! The NMSKF's pose information (`LiftedPosterior::pose_information`): the
+//! information of the pose equations alone, `Σ Hᵀ R⁻¹ H` and `Σ Hᵀ R⁻¹ y`, which the
+//! engine keeps at full weight when it discounts the wrench's
+//! (`Information::discount_wrench`). Independent check: the same sums recomputed from
+//! the contact model's own pose rows (`ContactModel::pose_row`, eq. 2 as a linear
+//! function of the lift) and pose-noise Jacobians on CF2 (e-f) of `cube_in_corner`,
+//! with the friction model and sign constraints active in the filter.
+
+use nalgebra::{DMatrix, DVector};
+use polyfeat::filter::iekf::Information;
+use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::{NoiseModel, PriorConfig};
+use polyfeat::model::EcKind;
+use polyfeat::sim::{scenario, simulate, SegmentKind};
+
+#[test]
+fn pose_information_is_the_information_of_the_pose_equations() {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+    let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
+    let model = EcKind::VertexFace.model();
+    let mut checked = 0;
+    for seed in 0..3 {
+        let sim = simulate(&s, seed).expect("simulate");
+        let ef = sim
+            .truth
+            .segments
+            .iter()
+            .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 2)
+            .cloned()
+            .expect("an e-f segment");
+        let mut cfg = NmskfConfig::new(noise);
+        cfg.friction = 0.2;
+        let mut f = Nmskf::new(cfg).expect("filter");
+        // Priors near the truth (the information does not depend on them).
+        for c in &ef.contacts {
+            let v = sim
+                .truth
+                .vertices
+                .iter()
+                .find(|v| v.id == c.vertex)
+                .unwrap();
+            let fc = sim.truth.faces.iter().find(|x| x.id == c.face).unwrap();
+            let p = v.position;
+            let n = fc.normal;
+            let x = DVector::from_row_slice(&[
+                p[0] + 0.01,
+                p[1] - 0.01,
+                p[2],
+                n[0],
+                n[1],
+                n[2],
+                fc.offset + 0.005,
+            ]);
+            f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+        }
+        let nl = model.n_lift();
+        let n = 2 * nl;
+        let (mut lam, mut eta) = (DMatrix::<f64>::zeros(n, n), DVector::<f64>::zeros(n));
+        for smp in sim.segment_samples(&ef).iter().take(200) {
+            // The rows with the linearisation point in force for this sample.
+            let lins: Vec<Vec<f64>> = f.blocks().iter().map(|b| b.lin.clone()).collect();
+            f.update(smp).expect("update");
+            let mut h = DMatrix::zeros(2, n);
+            let mut y = DVector::zeros(2);
+            let mut a = DMatrix::zeros(2, 6);
+            for (i, lin) in lins.iter().enumerate() {
+                let mut row = vec![0.0; nl];
+                let c = model.pose_row(&smp.pose, &mut row);
+                for j in 0..nl {
+                    h[(i, i * nl + j)] = row[j];
+                }
+                y[i] = -c;
+                let dz = model.pose_jac_z(lin, &smp.pose);
+                for q in 0..6 {
+                    a[(i, q)] = dz[q];
+                }
+            }
+            let r = &a * noise.pose * a.transpose();
+            let ri = r.try_inverse().expect("pose-row noise");
+            lam += h.transpose() * &ri * &h;
+            eta += h.transpose() * &ri * &y;
+        }
+        let post = f.posterior();
+        let (lp, ep) = post.pose_information.clone().expect("tracked");
+        let rel = |x: &DMatrix<f64>, y: &DMatrix<f64>| (x - y).amax() / y.amax();
+        assert!(
+            rel(&lp, &lam) < 1e-3,
+            "seed {seed}: Λ_pose off by {}",
+            rel(&lp, &lam)
+        );
+        // (The v-f pose equation is homogeneous in the lift, `c = 0`: both are zero.)
+        let ediff = (&ep - &eta).amax();
+        assert!(
+            ediff <= 1e-9 * (1.0 + lam.amax()),
+            "seed {seed}: η_pose off by {ediff}"
+        );
+        // The discounted information interpolates between the pose part (ρ = 0) and
+        // the whole data information (ρ = 1).
+        let full = Information::from_posterior(&post).expect("information");
+        let d1 = full.clone().discount_wrench(&post, 1.0).expect("ρ = 1");
+        assert_eq!(d1.lambda, full.lambda);
+        let d0 = full.clone().discount_wrench(&post, 0.0).expect("ρ = 0");
+        assert!(rel(&d0.lambda, &lp) < 1e-12);
+        let dh = full.clone().discount_wrench(&post, 0.5).expect("ρ = 0.5");
+        assert!(rel(&dh.lambda, &((&full.lambda + &lp) * 0.5)) < 1e-12);
+        for bad in [-0.1, 1.5, f64::NAN] {
+            assert!(full.clone().discount_wrench(&post, bad).is_err());
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
