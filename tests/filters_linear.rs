@@ -165,19 +165,35 @@ fn linear_nmskf(
     (post, hs, ys, rs)
 }
 
+/// A random linear-Gaussian case: dimension, lift, primitive prior, and the lifted
+/// posterior after 5 measurements (see [`linear_nmskf`]).
+#[allow(clippy::type_complexity)]
+fn random_case(
+    rng: &mut ChaCha8Rng,
+) -> (
+    usize,
+    LinearLift,
+    DVector<f64>,
+    DMatrix<f64>,
+    (LiftedPosterior, DMatrix<f64>, DVector<f64>, DMatrix<f64>),
+) {
+    let n = rng.random_range(2..6);
+    let lift = LinearLift {
+        a: random_spd(rng, n, 1.0),
+        b: random_vec(rng, n, 1.0),
+    };
+    let x0 = random_vec(rng, n, 1.0);
+    let p0 = random_spd(rng, n, 2.0);
+    let out = linear_nmskf(rng, &lift, &x0, &p0, 5);
+    (n, lift, x0, p0, out)
+}
+
 #[test]
 fn laplace_evidence_is_exact_for_linear_gaussian_models() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut checked = 0;
     for _ in 0..20 {
-        let n = rng.random_range(2..6);
-        let lift = LinearLift {
-            a: random_spd(&mut rng, n, 1.0),
-            b: random_vec(&mut rng, n, 1.0),
-        };
-        let x0 = random_vec(&mut rng, n, 1.0);
-        let p0 = random_spd(&mut rng, n, 2.0);
-        let (post, hs, ys, rs) = linear_nmskf(&mut rng, &lift, &x0, &p0, 5);
+        let (n, lift, x0, p0, (post, hs, ys, rs)) = random_case(&mut rng);
         let info = Information::from_posterior(&post).expect("information");
         let proj = project(
             &info,
@@ -226,14 +242,7 @@ fn tempered_projection_is_the_power_posterior_in_closed_form() {
     let mut checked = 0;
     for case in 0..20 {
         let tau = [0.5, 0.3, 0.8, 1.0][case % 4];
-        let n = rng.random_range(2..6);
-        let lift = LinearLift {
-            a: random_spd(&mut rng, n, 1.0),
-            b: random_vec(&mut rng, n, 1.0),
-        };
-        let x0 = random_vec(&mut rng, n, 1.0);
-        let p0 = random_spd(&mut rng, n, 2.0);
-        let (post, hs, ys, rs) = linear_nmskf(&mut rng, &lift, &x0, &p0, 5);
+        let (_, lift, x0, p0, (post, hs, ys, rs)) = random_case(&mut rng);
         let info = Information::from_posterior(&post)
             .and_then(|i| i.tempered(tau))
             .expect("information");
