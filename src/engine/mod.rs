@@ -131,7 +131,10 @@ pub struct EngineConfig {
     /// when the library declares `l = 0.25 m` is no object of that library but a
     /// moment generator for wrench residuals the contact models leave unexplained
     /// (friction moments in f-f on `cube_in_corner` seed 1: v3 6 m away, selected
-    /// over the true model).
+    /// over the true model). With the likelihood tempered at 0.5 and no wrench
+    /// discount it raised the cube's clean runs from 30 to 31 of 40; with
+    /// `wrench_information` 0.3 it changes no decision on the 80 runs of
+    /// `pipeline_seeds 40` and stays as a guard.
     pub vertex_prior_support: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
@@ -821,6 +824,7 @@ impl<'a> Engine<'a> {
         }
         cf.skipped = skipped;
         let results = self.evaluate_all(cf, &post, &info, &jobs);
+        let kinds = kinds_of(self.lib, t);
         for (((key, _), (pi, ri)), res) in jobs.into_iter().zip(meta).zip(results) {
             let Ok(p) = res else {
                 continue;
@@ -830,12 +834,8 @@ impl<'a> Engine<'a> {
             let red = ri.and_then(|ri| red_sets[pi][ri].as_ref());
             starts.push((key.clone(), p.x.clone(), p.prior_normaliser));
             evidence.insert(key.clone(), p.log_evidence);
-            let supported = vertices_within_prior(
-                &kinds_of(self.lib, t),
-                &p.x,
-                &info,
-                self.cfg.vertex_prior_support,
-            );
+            let supported =
+                vertices_within_prior(&kinds, &p.x, &info, self.cfg.vertex_prior_support);
             if supported && best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
