@@ -40,10 +40,11 @@ fn sample(k: usize, i: usize) -> Sample {
     }
 }
 
-fn filter(k: usize, friction: f64) -> Nmskf {
+fn filter(k: usize, friction: f64, pose_information: bool) -> Nmskf {
     let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
     let mut cfg = NmskfConfig::new(noise);
     cfg.friction = friction;
+    cfg.track_pose_information = pose_information;
     let mut f = Nmskf::new(cfg).unwrap();
     let prior = PriorConfig::default();
     for j in 0..k {
@@ -71,10 +72,16 @@ fn filter(k: usize, friction: f64) -> Nmskf {
 }
 
 fn bench(c: &mut Criterion) {
-    for (group, friction) in [("nmskf_update", 0.0), ("nmskf_update_friction", 0.2)] {
+    // The engine's configuration: friction, and the pose information it keeps for
+    // `EngineConfig::wrench_information`.
+    for (group, friction, pose_information) in [
+        ("nmskf_update", 0.0, false),
+        ("nmskf_update_friction", 0.2, false),
+        ("nmskf_update_engine", 0.2, true),
+    ] {
         let mut g = c.benchmark_group(group);
         for k in [1usize, 2, 4, 8] {
-            let f0 = filter(k, friction);
+            let f0 = filter(k, friction, pose_information);
             let samples: Vec<Sample> = (200..1200).map(|i| sample(k, i)).collect();
             g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
                 let mut f = f0.clone();
@@ -90,7 +97,7 @@ fn bench(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("iekf_projection");
     for k in [1usize, 2, 4, 8] {
-        let f = filter(k, 0.0);
+        let f = filter(k, 0.0, false);
         let kinds = vec![EcKind::VertexFace; k];
         let post = f.posterior();
         let lift = CfLift::new(&kinds);

@@ -31,6 +31,7 @@ fn pose_information_is_the_information_of_the_pose_equations() {
             .expect("an e-f segment");
         let mut cfg = NmskfConfig::new(noise);
         cfg.friction = 0.2;
+        cfg.track_pose_information = true;
         let mut f = Nmskf::new(cfg).expect("filter");
         // Priors near the truth (the information does not depend on them).
         for c in &ef.contacts {
@@ -110,4 +111,13 @@ fn pose_information_is_the_information_of_the_pose_equations() {
         checked += 1;
     }
     assert_eq!(checked, 3);
+    // Off by default: the posterior then carries none, and the discount changes nothing.
+    let mut f = Nmskf::new(NmskfConfig::new(noise)).expect("filter");
+    let x = DVector::from_row_slice(&[0.1, 0.1, 0.3, 0.0, 0.0, 1.0, 0.68]);
+    f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+    let post = f.posterior();
+    assert!(post.pose_information.is_none());
+    let info = Information::from_posterior(&post).expect("information");
+    let same = info.clone().discount_wrench(&post, 0.3).expect("ρ = 0.3");
+    assert_eq!(same.lambda, info.lambda);
 }

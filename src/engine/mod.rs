@@ -1141,6 +1141,7 @@ pub fn run(
     ncfg.friction = cfg.friction;
     ncfg.second_order = cfg.second_order;
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
+    ncfg.track_pose_information = cfg.wrench_information < 1.0;
     let mut cf = Cf {
         template: free,
         keys: vec![],

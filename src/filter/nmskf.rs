@@ -145,6 +145,10 @@ pub struct NmskfConfig {
     /// lagged by tens of degrees (with the true model, SNIS fired 100 times in the f-f
     /// segments of 20 `cube_in_corner` seeds, 23 times with the sensor's noise).
     pub sliding_pose_noise: Option<Matrix6<f64>>,
+    /// Accumulate the information of the pose equations alone
+    /// ([`LiftedPosterior::pose_information`]); `k(k + 1)/2` blocks of the lift per
+    /// sample for `k` ECs, so off unless a user of the posterior needs it.
+    pub track_pose_information: bool,
 }
 
 impl NmskfConfig {
@@ -164,6 +168,7 @@ impl NmskfConfig {
             estimate_friction: true,
             friction_prior_samples: 50.0,
             sliding_pose_noise: None,
+            track_pose_information: false,
         }
     }
 }
@@ -434,6 +439,22 @@ impl Nmskf {
     /// Number of ECs.
     pub fn n_contacts(&self) -> usize {
         self.blocks.len()
+    }
+
+    /// The pose equations' information `Σ Hᵀ R⁻¹ H`: the accumulated blocks on and
+    /// above the block diagonal, and their transposes below it.
+    fn pose_information(&self) -> DMatrix<f64> {
+        let mut m = self.pose_info.clone();
+        for (ai, ba) in self.blocks.iter().enumerate() {
+            let nla = ba.kind.model().n_lift();
+            for bb in &self.blocks[ai + 1..] {
+                let nlb = bb.kind.model().n_lift();
+                let upper = m.view((ba.offset, bb.offset), (nla, nlb)).transpose();
+                m.view_mut((bb.offset, ba.offset), (nlb, nla))
+                    .copy_from(&upper);
+            }
+        }
+        m
     }
 
     /// Lifted mean.
@@ -998,56 +1019,6 @@ impl Nmskf {
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
             sc.a[i * 6..i * 6 + 6].copy_from_slice(dz.as_slice());
         }
-        // The pose equations' own information: rows `H_i` with `H_i x′ = −c_i` and the
-        // noise `A Σ_pose Aᵀ` (correlated between the ECs through the one pose).
-        if k > 0 {
-            let sp = &cfg.noise.pose;
-            let mut rk = DMatrix::zeros(k, k);
-            for a in 0..k {
-                for b in 0..k {
-                    let (aa, ab) = (&sc.a[a * 6..a * 6 + 6], &sc.a[b * 6..b * 6 + 6]);
-                    let mut acc = 0.0;
-                    for q in 0..6 {
-                        for l in 0..6 {
-                            acc += aa[q] * sp[(q, l)] * ab[l];
-                        }
-                    }
-                    rk[(a, b)] = acc * if a == b { 1.0 + 1e-4 } else { 1.0 };
-                }
-            }
-            if let Some(ri) = rk.cholesky().map(|c| c.inverse()) {
-                // y_b = −c_b = row_b · µ_b − e0_b.
-                let mut y = vec![0.0; k];
-                for (bi, bb) in blocks.iter().enumerate() {
-                    let nl = bb.kind.model().n_lift();
-                    let row = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nl];
-                    let xl = &mu.as_slice()[bb.offset..bb.offset + nl];
-                    y[bi] = row.iter().zip(xl).map(|(r, x)| r * x).sum::<f64>() - sc.e0[bi];
-                }
-                for (ai, ba) in blocks.iter().enumerate() {
-                    let nla = ba.kind.model().n_lift();
-                    let ra = &sc.h[ai * n + ba.offset..ai * n + ba.offset + nla];
-                    let mut wy = 0.0;
-                    for (bi, bb) in blocks.iter().enumerate() {
-                        let w = ri[(ai, bi)];
-                        wy += w * y[bi];
-                        let nlb = bb.kind.model().n_lift();
-                        let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
-                        for (ia, va) in ra.iter().enumerate() {
-                            if *va == 0.0 {
-                                continue;
-                            }
-                            for (ib, vb) in rb.iter().enumerate() {
-                                pose_info[(ba.offset + ia, bb.offset + ib)] += w * va * vb;
-                            }
-                        }
-                    }
-                    for (ia, va) in ra.iter().enumerate() {
-                        pose_eta[ba.offset + ia] += va * wy;
-                    }
-                }
-            }
-        }
         // Dense rows `uᵀ W (w − Σ φ̂_i G_i(x′_i))`: u a column of N (wrench equation,
         // value uᵀ W w since Nᵀ W Ĝ = 0) or a row of (W Ĝ)⁺ (sign constraint, value φ̂_i).
         if nd > 0 {
@@ -1288,6 +1259,58 @@ impl Nmskf {
         // (1 % of each standard deviation) keeps D R Dᵀ invertible.
         for i in 0..m {
             sc.s[i + i * m] *= 1.0 + 1e-4;
+        }
+        // The pose equations' own information: rows `H_i` with `H_i x′ = −c_i` and the
+        // noise `A Σ_pose Aᵀ` (correlated between the ECs through the one pose).
+        if k > 0 && cfg.track_pose_information {
+            // Their noise `A Σ_pose Aᵀ` (loaded as in S) is the leading k × k block of S
+            // so far: the wrench and friction terms enter the dense rows only.
+            let rk = DMatrix::from_fn(k, k, |a, b| sc.s[a + b * m]);
+            if let Some(ri) = rk.cholesky().map(|c| c.inverse()) {
+                // y_b = −c_b = row_b · µ_b − e0_b.
+                let mut y = vec![0.0; k];
+                for (bi, bb) in blocks.iter().enumerate() {
+                    let nl = bb.kind.model().n_lift();
+                    let row = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nl];
+                    let xl = &mu.as_slice()[bb.offset..bb.offset + nl];
+                    y[bi] = row.iter().zip(xl).map(|(r, x)| r * x).sum::<f64>() - sc.e0[bi];
+                }
+                // Block (a, b) += R⁻¹_ab r_a r_bᵀ for a ≤ b only (the lower blocks are
+                // their transposes, filled in by `pose_information`), one contiguous
+                // column of the (column-major) matrix at a time.
+                let pm = pose_info.as_mut_slice();
+                let mut wra = [0.0; 64];
+                for (ai, ba) in blocks.iter().enumerate() {
+                    let nla = ba.kind.model().n_lift();
+                    let ra = &sc.h[ai * n + ba.offset..ai * n + ba.offset + nla];
+                    let mut wy = 0.0;
+                    for (bi, bb) in blocks.iter().enumerate() {
+                        let w = 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]);
+                        wy += w * y[bi];
+                        if bi < ai {
+                            continue;
+                        }
+                        let nlb = bb.kind.model().n_lift();
+                        let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
+                        for (chunk_start, chunk) in ra.chunks(wra.len()).enumerate() {
+                            let o = chunk_start * wra.len();
+                            let wr = &mut wra[..chunk.len()];
+                            for (d, va) in wr.iter_mut().zip(chunk) {
+                                *d = w * va;
+                            }
+                            for (ib, vb) in rb.iter().enumerate() {
+                                let c0 = (bb.offset + ib) * n + ba.offset + o;
+                                for (e, d) in pm[c0..c0 + chunk.len()].iter_mut().zip(wr.iter()) {
+                                    *e += d * vb;
+                                }
+                            }
+                        }
+                    }
+                    for (ia, va) in ra.iter().enumerate() {
+                        pose_eta[ba.offset + ia] += va * wy;
+                    }
+                }
+            }
         }
         // P Hᵀ: a pose row touches its block only; the dense wrench rows share each
         // column of P (one pass over P for all of them).
@@ -1609,7 +1632,10 @@ impl Nmskf {
             prior_px,
             lin,
             log_evidence: self.log_evidence,
-            pose_information: Some((self.pose_info.clone(), self.pose_eta.clone())),
+            pose_information: self
+                .cfg
+                .track_pose_information
+                .then(|| (self.pose_information(), self.pose_eta.clone())),
         }
     }
 }
