@@ -369,6 +369,18 @@ struct Engine<'a> {
     model_created: Vec<Created>,
 }
 
+/// The data information of a CF's posterior as the engine's projections weigh it:
+/// the wrench's geometric information at [`EngineConfig::wrench_information`], the
+/// likelihood's power [`EngineConfig::likelihood_tempering`].
+fn weighted_information(
+    cfg: &EngineConfig,
+    post: &crate::filter::nmskf::LiftedPosterior,
+) -> Result<Information, FilterError> {
+    Information::from_posterior(post)?
+        .discount_wrench(post, cfg.wrench_information)?
+        .tempered(cfg.likelihood_tempering)
+}
+
 /// Whether every object vertex of the model (the vertex of each v-f EC) lies within
 /// `k` prior standard deviations of its prior mean (Mahalanobis distance under the
 /// primitive prior); see [`EngineConfig::vertex_prior_support`].
@@ -670,9 +682,7 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?
-            .discount_wrench(&post, self.cfg.wrench_information)?
-            .tempered(self.cfg.likelihood_tempering)?;
+        let info = weighted_information(&self.cfg, &post)?;
         let (base, bm, bc) = self.base_overlay(cf);
         let identity = self.identity(cf);
         let t = cf.template;
@@ -930,9 +940,7 @@ impl<'a> Engine<'a> {
             return Ok(());
         }
         let post = cf.nmskf.posterior();
-        let info = Information::from_posterior(&post)?
-            .discount_wrench(&post, self.cfg.wrench_information)?
-            .tempered(self.cfg.likelihood_tempering)?;
+        let info = weighted_information(&self.cfg, &post)?;
         let (base, mut merges, mut created) = self.base_overlay(cf);
         let mut extra: Vec<Instance> = Vec::new();
         for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
@@ -1536,10 +1544,7 @@ fn decide(
         }
         let kinds = kinds_of(lib, c.cf.template);
         let post = c.cf.nmskf.posterior();
-        let Ok(info) = Information::from_posterior(&post)
-            .and_then(|i| i.discount_wrench(&post, eng.cfg.wrench_information))
-            .and_then(|i| i.tempered(eng.cfg.likelihood_tempering))
-        else {
+        let Ok(info) = weighted_information(&eng.cfg, &post) else {
             continue;
         };
         let Ok(pr) = project(

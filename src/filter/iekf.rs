@@ -240,6 +240,7 @@ impl Information {
         if !(tau > 0.0 && tau <= 1.0) {
             return Err(FilterError::InvalidSetting {
                 what: "likelihood tempering",
+                range: "(0, 1]",
                 value: tau,
             });
         }
@@ -265,6 +266,7 @@ impl Information {
         if !(0.0..=1.0).contains(&rho) {
             return Err(FilterError::InvalidSetting {
                 what: "weight of the wrench information",
+                range: "[0, 1]",
                 value: rho,
             });
         }

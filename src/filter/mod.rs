@@ -88,10 +88,12 @@ pub enum FilterError {
         n: usize,
     },
     /// A setting outside its range.
-    #[error("{what} must lie in (0, 1], found {value}")]
+    #[error("{what} must lie in {range}, found {value}")]
     InvalidSetting {
         /// Which setting.
         what: &'static str,
+        /// Its admissible range, e.g. `(0, 1]`.
+        range: &'static str,
         /// Its value.
         value: f64,
     },
