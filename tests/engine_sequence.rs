@@ -79,3 +79,58 @@ fn contact_loss_sequence_is_recognised() {
     }
     assert_eq!(checked, seeds.len());
 }
+
+/// New features are numbered in the order they are touched: the gain candidates of a
+/// detection that turns out a false alarm (or another transition) do not spend ids,
+/// so the vertices of a run are `v1, v2, …` without gaps and every vertex id names a
+/// contact. Checked on contact-loss and cube runs, which include false alarms.
+#[test]
+fn feature_ids_are_consecutive_across_false_alarms() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let mut false_alarms = 0;
+    let mut runs = 0;
+    let cases = (0..20u64)
+        .map(|s| ("contact_loss", s))
+        .chain([("cube_in_corner", 3)]);
+    for (name, seed) in cases {
+        let sim = simulate(&scenario(name).unwrap(), seed).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        false_alarms += out
+            .model
+            .decisions
+            .iter()
+            .filter(|d| d.what == "false-alarm")
+            .count();
+        let mut seen: Vec<String> = Vec::new();
+        for s in &out.model.segments {
+            for c in &s.contacts {
+                if !seen.contains(&c.vertex) {
+                    seen.push(c.vertex.clone());
+                }
+            }
+        }
+        let expected: Vec<String> = (1..=seen.len()).map(|i| format!("v{i}")).collect();
+        assert_eq!(
+            seen, expected,
+            "{name} seed {seed}: vertex ids in order of contact"
+        );
+        let mut ids: Vec<String> = out
+            .model
+            .object_vertices
+            .iter()
+            .map(|v| v.id.clone())
+            .collect();
+        ids.sort();
+        let mut want = expected.clone();
+        want.sort();
+        assert_eq!(ids, want, "{name} seed {seed}: reported vertices");
+        runs += 1;
+    }
+    assert_eq!(runs, 21);
+    assert!(
+        false_alarms > 0,
+        "no false alarm in these runs: the test does not exercise the candidates' naming"
+    );
+}

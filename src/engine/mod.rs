@@ -1106,6 +1106,10 @@ struct Candidate {
     stat: f64,
     dof: usize,
     infos: Vec<crate::filter::nmskf::UpdateInfo>,
+    /// The feature-id counters once this candidate's new features are named: every
+    /// candidate names them from the same counters, and only the chosen one's
+    /// names are spent (ids stay consecutive: the fourth vertex touched is `v4`).
+    counters: BTreeMap<String, usize>,
 }
 
 fn p_value(stat: f64, dof: usize) -> f64 {
@@ -1483,6 +1487,7 @@ fn decide(
     let lib = eng.lib;
     let from = snap.template;
     let mut cands: Vec<Candidate> = Vec::new();
+    let counters = eng.counters.clone();
     // False alarm: the same CF.
     cands.push(Candidate {
         transition: None,
@@ -1491,6 +1496,7 @@ fn decide(
         stat: 0.0,
         dof: 0,
         infos: vec![],
+        counters: counters.clone(),
     });
     for tid in lib.transitions_from(from) {
         let tr = &lib.transitions[tid].transition;
@@ -1498,6 +1504,7 @@ fn decide(
         {
             continue;
         }
+        eng.counters = counters.clone();
         let Some(cf) = transform(eng, snap, tid, buf, samples, None)? else {
             continue;
         };
@@ -1512,6 +1519,7 @@ fn decide(
             stat: 0.0,
             dof: 0,
             infos: vec![],
+            counters: eng.counters.clone(),
         });
     }
     let run_buffer = |c: &mut Candidate| {
@@ -1577,6 +1585,7 @@ fn decide(
             stat: 0.0,
             dof: 0,
             infos: vec![],
+            counters: c.counters.clone(),
         };
         run_buffer(&mut c2);
         if c2.stat.is_finite() {
@@ -1677,6 +1686,7 @@ fn decide(
     };
     let false_alarm = cands[0].clone();
     let mut chosen = cands.swap_remove(pick);
+    eng.counters = chosen.counters.clone();
     if chosen.transition.is_some() {
         eng.select_models(&mut chosen.cf, det, false)?;
         // A gain whose most plausible model makes the new EC a copy of an existing one
@@ -1689,6 +1699,7 @@ fn decide(
             let (merges, _) = eng.overlay(&chosen.cf, Level::Reduction);
             if eng.duplicates_ec(&chosen.cf, &merges) || chosen.cf.last.is_none() {
                 chosen = false_alarm;
+                eng.counters = chosen.counters.clone();
             }
         }
     }
