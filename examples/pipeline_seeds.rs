@@ -14,8 +14,15 @@
 //! time with the paper's H1 parameter counts (V-B: 7, 8, 10, 15), and, per parameter
 //! of the paper's Fig. 5, how often the final estimate beats the paper's error and the
 //! mean of (error/σ)² against its χ² band (the calibration of the reported 2σ).
+//! For every scenario it lists, per true face and vertex touched (matched to the
+//! estimated ones by their contacts, [`polyfeat::compare::match_features`]), the
+//! median final error and the seeds whose error lies inside the 95 % ellipsoid of the
+//! reported covariance (3 degrees of freedom each). `tilted_box` (25 Hz, an
+//! off-centre box, a tilted floor and a skew wall) is the scenario none of the
+//! engine's settings was chosen on.
 
-use polyfeat::compare::{fig5_rows, transitions_seen};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use polyfeat::compare::{fig5_rows, match_features, transitions_seen};
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
 use polyfeat::engine::{run, EngineConfig};
@@ -35,7 +42,7 @@ fn main() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads");
     let cfg = EngineConfig::from_library(&lib);
-    for name in ["contact_loss", "cube_in_corner"] {
+    for name in ["contact_loss", "cube_in_corner", "tilted_box"] {
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
         // Issue 4's own measure: the transition detected (a `transition` decision, at
@@ -45,6 +52,7 @@ fn main() {
         // Per Fig. 5 parameter: (seeds estimated, error below the paper's, (error/σ)²
         // per seed).
         let mut fig5: Vec<(&'static str, usize, usize, Vec<f64>)> = Vec::new();
+        let mut feats: Vec<FeatureStats> = Vec::new();
         for seed in 0..seeds {
             let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
             let t0 = Instant::now();
@@ -123,6 +131,46 @@ fn main() {
                     }
                 }
             }
+            let m = match_features(model, &sim.truth);
+            let mut record = |id: String, err: [f64; 2], e: Vec<f64>, cov: &[Vec<f64>]| {
+                let k = match feats.iter().position(|f| f.id == id) {
+                    Some(k) => k,
+                    None => {
+                        feats.push(FeatureStats {
+                            id,
+                            errors: Vec::new(),
+                            m2: Vec::new(),
+                        });
+                        feats.len() - 1
+                    }
+                };
+                feats[k].errors.push(err);
+                feats[k].m2.push(mahalanobis2(&e, cov));
+            };
+            for (tf, ef) in &m.faces {
+                let (Some(t), Some(f)) = (
+                    sim.truth.face(tf),
+                    model.environment_faces.iter().find(|f| &f.id == ef),
+                ) else {
+                    continue;
+                };
+                let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
+                e.push(f.offset - t.offset);
+                let dot: f64 = (0..3).map(|i| f.normal[i] * t.normal[i]).sum();
+                let angle = dot.clamp(-1.0, 1.0).acos().to_degrees();
+                record(tf.clone(), [angle, 1e3 * e[3].abs()], e, &f.covariance);
+            }
+            for (tv, ev) in &m.vertices {
+                let (Some(t), Some(v)) = (
+                    sim.truth.vertex(tv),
+                    model.object_vertices.iter().find(|v| &v.id == ev),
+                ) else {
+                    continue;
+                };
+                let e: Vec<f64> = (0..3).map(|i| v.position[i] - t.position[i]).collect();
+                let norm = e.iter().map(|x| x * x).sum::<f64>().sqrt();
+                record(tv.clone(), [1e3 * norm, 0.0], e, &v.covariance);
+            }
             let mut seq: Vec<String> = Vec::new();
             let mut last: Option<&str> = None;
             for s in model
@@ -172,6 +220,37 @@ fn main() {
             times[times.len() / 2],
             times[times.len() - 1]
         );
+        // A face has 3 degrees of freedom (its 4 × 4 covariance over a, b, c, d has
+        // rank 3), a vertex 3: with a right covariance the Mahalanobis² of the final
+        // error is χ²(3), below 7.81 on 95 % of the seeds.
+        println!(
+            "{name} final features (true id: seeds matched; median error: faces angle ° and \
+             offset mm, vertices mm; seeds with Mahalanobis² ≤ 7.81 (95 % of χ²(3)))"
+        );
+        feats.sort_by(|a, b| a.id.cmp(&b.id));
+        for FeatureStats {
+            id,
+            errors: errs,
+            m2,
+        } in &feats
+        {
+            let n = errs.len();
+            let med = |j: usize| {
+                let mut v: Vec<f64> = errs.iter().map(|e| e[j]).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let inside = m2.iter().filter(|x| **x <= 7.81).count();
+            if id.starts_with('f') {
+                println!(
+                    "  {id}: {n}; {:.3}°, {:.2} mm; {inside}/{n}",
+                    med(0),
+                    med(1)
+                );
+            } else {
+                println!("  {id}: {n}; {:.2} mm; {inside}/{n}", med(0));
+            }
+        }
         if !fig5.is_empty() {
             // With a right 2σ, (error/σ)² is χ²(1) per seed: median 0.45, above 6.63 on
             // 1 % of the seeds. The mean over n seeds is χ²(n)/n (its 95 % band is
@@ -199,4 +278,34 @@ fn main() {
             }
         }
     }
+}
+
+/// One true face or vertex over the seeds where it was matched: its final errors
+/// (faces: angle ° and offset mm; vertices: distance mm) and Mahalanobis² values.
+struct FeatureStats {
+    id: String,
+    errors: Vec<[f64; 2]>,
+    m2: Vec<f64>,
+}
+
+/// `eᵀ C⁺ e` with the pseudo-inverse of the symmetric covariance `C` (eigenvalues
+/// below 1e-12 of the largest dropped: the unit-normal direction of a face).
+fn mahalanobis2(e: &[f64], cov: &[Vec<f64>]) -> f64 {
+    let n = e.len();
+    if cov.len() != n || cov.iter().any(|r| r.len() != n) {
+        return f64::INFINITY;
+    }
+    let c = DMatrix::from_fn(n, n, |i, j| 0.5 * (cov[i][j] + cov[j][i]));
+    let eig = SymmetricEigen::new(c);
+    let max = eig.eigenvalues.amax();
+    let ev = DVector::from_column_slice(e);
+    let mut m2 = 0.0;
+    for k in 0..n {
+        let l = eig.eigenvalues[k];
+        if l > 1e-12 * max && l > 0.0 {
+            let p = eig.eigenvectors.column(k).dot(&ev);
+            m2 += p * p / l;
+        }
+    }
+    m2
 }

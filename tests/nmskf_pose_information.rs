@@ -7,54 +7,67 @@
 //! with the friction model and sign constraints active in the filter.
 
 use nalgebra::{DMatrix, DVector};
-use polyfeat::filter::iekf::Information;
+use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
 use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::model::EcKind;
-use polyfeat::sim::{scenario, simulate, SegmentKind};
+use polyfeat::sim::{scenario, simulate, SegmentKind, Simulation, TruthSegment};
+
+/// The V-A noise (pose × 5, wrench × 50).
+fn va_noise() -> NoiseModel {
+    NoiseModel::paper_sensor().inflated(5.0, 50.0)
+}
+
+/// The simulation of `cube_in_corner` for `seed`, its first e-f segment and an NMSKF
+/// with two v-f ECs near the truth (friction and pose information on).
+fn ef_filter(seed: u64) -> (Simulation, TruthSegment, Nmskf) {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+    let sim = simulate(&s, seed).expect("simulate");
+    let ef = sim
+        .truth
+        .segments
+        .iter()
+        .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 2)
+        .cloned()
+        .expect("an e-f segment");
+    let mut cfg = NmskfConfig::new(va_noise());
+    cfg.friction = 0.2;
+    cfg.track_pose_information = true;
+    let mut f = Nmskf::new(cfg).expect("filter");
+    // Priors near the truth (the information does not depend on them).
+    for c in &ef.contacts {
+        let v = sim
+            .truth
+            .vertices
+            .iter()
+            .find(|v| v.id == c.vertex)
+            .unwrap();
+        let fc = sim.truth.faces.iter().find(|x| x.id == c.face).unwrap();
+        let p = v.position;
+        let n = fc.normal;
+        let x = DVector::from_row_slice(&[
+            p[0] + 0.01,
+            p[1] - 0.01,
+            p[2],
+            n[0],
+            n[1],
+            n[2],
+            fc.offset + 0.005,
+        ]);
+        f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+    }
+    (sim, ef, f)
+}
 
 #[test]
 fn pose_information_is_the_information_of_the_pose_equations() {
-    let s = scenario("cube_in_corner").expect("scenario");
     let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
-    let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
+    let noise = va_noise();
     let model = EcKind::VertexFace.model();
     let mut checked = 0;
     for seed in 0..3 {
-        let sim = simulate(&s, seed).expect("simulate");
-        let ef = sim
-            .truth
-            .segments
-            .iter()
-            .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 2)
-            .cloned()
-            .expect("an e-f segment");
-        let mut cfg = NmskfConfig::new(noise);
-        cfg.friction = 0.2;
-        cfg.track_pose_information = true;
-        let mut f = Nmskf::new(cfg).expect("filter");
-        // Priors near the truth (the information does not depend on them).
-        for c in &ef.contacts {
-            let v = sim
-                .truth
-                .vertices
-                .iter()
-                .find(|v| v.id == c.vertex)
-                .unwrap();
-            let fc = sim.truth.faces.iter().find(|x| x.id == c.face).unwrap();
-            let p = v.position;
-            let n = fc.normal;
-            let x = DVector::from_row_slice(&[
-                p[0] + 0.01,
-                p[1] - 0.01,
-                p[2],
-                n[0],
-                n[1],
-                n[2],
-                fc.offset + 0.005,
-            ]);
-            f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
-        }
+        let (sim, ef, mut f) = ef_filter(seed);
         let nl = model.n_lift();
         let n = 2 * nl;
         let (mut lam, mut eta) = (DMatrix::<f64>::zeros(n, n), DVector::<f64>::zeros(n));
@@ -120,4 +133,76 @@ fn pose_information_is_the_information_of_the_pose_equations() {
     let info = Information::from_posterior(&post).expect("information");
     let same = info.clone().discount_wrench(&post, 0.3).expect("ρ = 0.3");
     assert_eq!(same.lambda, info.lambda);
+}
+
+/// The covariance a projection reports can come from another weight of the wrench's
+/// information than its estimate (`Information::report_wrench_weight`): the estimate,
+/// the evidence and the iteration are unchanged (bit for bit); with the estimate's own
+/// weight the covariance is the one the projection reports without it (computed there
+/// from the Hessian of the iteration, here from the report information); less
+/// information gives a larger covariance in the Loewner order (the pose part alone,
+/// ρ = 0) and more a smaller one (ρ = 1).
+#[test]
+fn reported_covariance_follows_its_own_information() {
+    let mut checked = 0;
+    for seed in 0..3 {
+        let (sim, ef, mut f) = ef_filter(seed);
+        for smp in sim.segment_samples(&ef).iter().take(300) {
+            f.update(smp).expect("update");
+        }
+        let post = f.posterior();
+        let kinds = [EcKind::VertexFace, EcKind::VertexFace];
+        let (lift, norm) = (CfLift::new(&kinds), Normalisation::new(&kinds));
+        let cfg = ProjectionConfig::default();
+        let est = Information::from_posterior(&post)
+            .expect("information")
+            .discount_wrench(&post, 0.3)
+            .expect("ρ = 0.3");
+        let proj = |info: &Information| {
+            project(info, &lift, &norm, &[], &post.lin, &cfg).expect("projection")
+        };
+        let plain = proj(&est);
+        assert!(plain.converged, "seed {seed}");
+        let with = |rho: f64| {
+            let p = proj(
+                &est.clone()
+                    .report_wrench_weight(&post, rho)
+                    .expect("valid weight"),
+            );
+            assert_eq!(p.x, plain.x, "seed {seed}, ρ {rho}: estimate");
+            assert_eq!(p.log_evidence, plain.log_evidence, "seed {seed}: evidence");
+            assert_eq!(p.iterations, plain.iterations);
+            p.cov
+        };
+        let same = with(0.3);
+        let rel = (&same - &plain.cov).amax() / plain.cov.amax();
+        assert!(
+            rel < 1e-8,
+            "seed {seed}: ρ = 0.3 reports another covariance ({rel:e})"
+        );
+        // Loewner order: the smallest eigenvalue of the difference is not negative
+        // (beyond round-off), and the largest is positive.
+        let order = |big: &DMatrix<f64>, small: &DMatrix<f64>| {
+            let d = big - small;
+            let e = nalgebra::SymmetricEigen::new((&d + d.transpose()) * 0.5).eigenvalues;
+            (e.min() / big.amax(), e.max() / big.amax())
+        };
+        let pose_only = with(0.0);
+        let (lo, hi) = order(&pose_only, &plain.cov);
+        assert!(
+            lo > -1e-9 && hi > 1e-6,
+            "seed {seed}: ρ = 0 vs 0.3: {lo:e}, {hi:e}"
+        );
+        let full = with(1.0);
+        let (lo, hi) = order(&plain.cov, &full);
+        assert!(
+            lo > -1e-9 && hi > 1e-6,
+            "seed {seed}: ρ = 0.3 vs 1: {lo:e}, {hi:e}"
+        );
+        for bad in [-0.1, 1.5, f64::NAN] {
+            assert!(est.clone().report_wrench_weight(&post, bad).is_err());
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
 }

@@ -117,6 +117,21 @@ pub struct EngineConfig {
     /// most of them in two derailed runs); the median run is ≈ 15 % slower. 0.2 and
     /// 0.5 gave more spurious cube changes.
     pub wrench_information: f64,
+    /// Weight of the wrench's geometric information in the *reported* covariances of
+    /// the features ([`Information::report_wrench_weight`]); the estimates, the
+    /// evidence and every decision are those of `wrench_information`. Default 0: the
+    /// reported covariance counts the pose equations (and the prior) only. What the
+    /// wrench says about where a contact sits along an edge or in a face, or about the
+    /// tilt of a wall the motion does not reveal, rests on the friction model and the
+    /// sign constraints, and counted even at 0.3 it made the reported 2σ far too
+    /// small there. Over 20 seeds of each built-in scenario (`cargo run --release
+    /// --example pipeline_seeds`), the final features whose error is inside the 95 %
+    /// ellipsoid of their covariance (Mahalanobis² ≤ 7.81), 0.3 → 0: the cube's wall
+    /// 0 → 1 of 20 and its vertex v4 5 → 14; `tilted_box`'s wall 2 → 4 of 10 and v4
+    /// 6 → 8 of 10; the contact-loss v2 3 → 10 of 20; the floors and v1 stay 19–20 of
+    /// 20. The positions along an edge or in a face stay overconfident (the pose
+    /// noise itself lends them information).
+    pub covariance_wrench_information: f64,
     /// Power `τ` of the likelihood in the IEKF projections and their evidence (the
     /// power posterior, see [`Information::tempered`]; `1`, the default, is plain
     /// Bayes). A uniform discount of all the data's information: 0.5 against 1 (with
@@ -162,6 +177,7 @@ impl Default for EngineConfig {
             second_order: false,
             likelihood_tempering: 1.0,
             wrench_information: 0.3,
+            covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             projection: ProjectionConfig::default(),
         }
@@ -376,9 +392,15 @@ fn weighted_information(
     cfg: &EngineConfig,
     post: &crate::filter::nmskf::LiftedPosterior,
 ) -> Result<Information, FilterError> {
-    Information::from_posterior(post)?
+    let info = Information::from_posterior(post)?
         .discount_wrench(post, cfg.wrench_information)?
-        .tempered(cfg.likelihood_tempering)
+        .tempered(cfg.likelihood_tempering)?;
+    if cfg.covariance_wrench_information == cfg.wrench_information
+        && cfg.likelihood_tempering == 1.0
+    {
+        return Ok(info);
+    }
+    info.report_wrench_weight(post, cfg.covariance_wrench_information)
 }
 
 /// Whether every object vertex of the model (the vertex of each v-f EC) lies within

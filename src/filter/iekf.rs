@@ -215,6 +215,9 @@ pub struct Information {
     prior_info: DMatrix<f64>,
     /// The power `τ` of the likelihood (1 unless [`Information::tempered`]).
     tempering: f64,
+    /// The data information behind the reported covariance, when it is not `Λ`
+    /// itself ([`Information::report_wrench_weight`]).
+    report_lambda: Option<DMatrix<f64>>,
 }
 
 fn spd_inverse_logdet(
@@ -283,6 +286,36 @@ impl Information {
         Ok(self)
     }
 
+    /// Report the covariance of the projections with the wrench's information weighed
+    /// by `ρ ∈ [0, 1]`: `Λ_pose + ρ (Λ − Λ_pose)` of the plain posterior (no
+    /// tempering), whatever `Λ` the estimate and the evidence use. The estimate, the
+    /// evidence and the iteration are unchanged; only the Laplace covariance of
+    /// [`Projection::cov`] comes from this information (its Gauss–Newton Hessian at
+    /// the estimate, on the constraint manifold). No change when the posterior does
+    /// not track its pose information; a `ρ` outside `[0, 1]` is an error.
+    pub fn report_wrench_weight(
+        mut self,
+        post: &LiftedPosterior,
+        rho: f64,
+    ) -> Result<Self, FilterError> {
+        if !(0.0..=1.0).contains(&rho) {
+            return Err(FilterError::InvalidSetting {
+                what: "weight of the wrench information in the reported covariance",
+                range: "[0, 1]",
+                value: rho,
+            });
+        }
+        let Some((lp, _)) = &post.pose_information else {
+            return Ok(self);
+        };
+        let full = Information::from_posterior(post)?.lambda;
+        if lp.nrows() != full.nrows() {
+            return Ok(self);
+        }
+        self.report_lambda = Some(&full * rho + lp * (1.0 - rho));
+        Ok(self)
+    }
+
     /// Data information of a lifted posterior.
     pub fn from_posterior(post: &LiftedPosterior) -> Result<Self, FilterError> {
         let (pi, ld) = spd_inverse_logdet(&post.p, "NMSKF posterior covariance")?;
@@ -317,6 +350,7 @@ impl Information {
             prior_px: post.prior_px.clone(),
             prior_info,
             tempering: 1.0,
+            report_lambda: None,
         })
     }
 }
@@ -906,7 +940,15 @@ pub fn project_with_prior(
     // The reported covariance counts the data once per sample: with a power
     // likelihood, the Hessian of its data part divided by τ (the estimate and the
     // evidence stay the power posterior's).
-    let a_cov = if info.tempering < 1.0 {
+    let a_cov = if let Some(lr) = &info.report_lambda {
+        // The Gauss–Newton Hessian of the report information at the estimate.
+        let (nl, mut g, mut jg) = (lift.n_lift(), vec![0.0; lift.n_lift()], Vec::new());
+        jg.resize(nl * nx, 0.0);
+        lift.eval(x.as_slice(), &mut g, &mut jg);
+        let jm = DMatrix::from_row_slice(nl, nx, &jg);
+        let h = jm.transpose() * lr * &jm + &info.prior_info;
+        t.transpose() * h * &t
+    } else if info.tempering < 1.0 {
         let h = (&hess - &info.prior_info) / info.tempering + &info.prior_info;
         t.transpose() * h * &t
     } else {
