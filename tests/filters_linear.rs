@@ -161,6 +161,7 @@ fn linear_nmskf(
         lin: x0.clone(),
         log_evidence: ll,
         pose_information: None,
+        pose_noise_information: None,
     };
     (post, hs, ys, rs)
 }

@@ -71,6 +71,7 @@ fn information(m: &Vector3<f64>, sigma: f64) -> Information {
         lin: DVector::zeros(3),
         log_evidence: 0.0,
         pose_information: None,
+        pose_noise_information: None,
     };
     Information::from_posterior(&post).expect("information")
 }

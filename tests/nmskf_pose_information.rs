@@ -7,7 +7,10 @@
 //! with the friction model and sign constraints active in the filter.
 
 use nalgebra::{DMatrix, DVector};
-use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::iekf::{
+    corrected_information, laplace_covariance, project, CfLift, Information, Normalisation,
+    ProjectionConfig,
+};
 use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::model::EcKind;
@@ -71,6 +74,7 @@ fn pose_information_is_the_information_of_the_pose_equations() {
         let nl = model.n_lift();
         let n = 2 * nl;
         let (mut lam, mut eta) = (DMatrix::<f64>::zeros(n, n), DVector::<f64>::zeros(n));
+        let mut lam_noise = DMatrix::<f64>::zeros(n, n);
         for smp in sim.segment_samples(&ef).iter().take(200) {
             // The rows with the linearisation point in force for this sample.
             let lins: Vec<Vec<f64>> = f.blocks().iter().map(|b| b.lin.clone()).collect();
@@ -94,7 +98,32 @@ fn pose_information_is_the_information_of_the_pose_equations() {
             let ri = r.try_inverse().expect("pose-row noise");
             lam += h.transpose() * &ri * &h;
             eta += h.transpose() * &ri * &y;
+            // The pose noise's share: the v-f row [vec(R); t; −1] moves by e_q in its t
+            // part under δt_q and by vec(R [e_q]×) in its R part under δθ_q.
+            for q in 0..6 {
+                let mut dh = DMatrix::zeros(2, n);
+                for i in 0..2 {
+                    if q < 3 {
+                        dh[(i, i * nl + 9 + q)] = 1.0;
+                    } else {
+                        let mut e = nalgebra::Vector3::zeros();
+                        e[q - 3] = 1.0;
+                        let dr = smp.pose.r * polyfeat::geometry::skew(&e);
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                dh[(i, i * nl + 3 * a + b)] = dr[(a, b)];
+                            }
+                        }
+                    }
+                }
+                lam_noise += dh.transpose() * &ri * &dh * noise.pose[(q, q)];
+            }
         }
+        // (The V-A pose noise is diagonal, as the sum above assumes.)
+        assert_eq!(
+            noise.pose,
+            nalgebra::Matrix6::from_diagonal(&noise.pose.diagonal())
+        );
         let post = f.posterior();
         let (lp, ep) = post.pose_information.clone().expect("tracked");
         let rel = |x: &DMatrix<f64>, y: &DMatrix<f64>| (x - y).amax() / y.amax();
@@ -102,6 +131,50 @@ fn pose_information_is_the_information_of_the_pose_equations() {
             rel(&lp, &lam) < 1e-3,
             "seed {seed}: Λ_pose off by {}",
             rel(&lp, &lam)
+        );
+        let ln = post.pose_noise_information.clone().expect("tracked");
+        assert!(
+            rel(&ln, &lam_noise) < 1e-3,
+            "seed {seed}: Λ_noise off by {}",
+            rel(&ln, &lam_noise)
+        );
+        // Errors in the variables: on the e-f segment the edge lies on the floor, so
+        // the motion never moves v2 along it (n · R e_x = 0), and the pose rows'
+        // information in that direction, `u = n ⊗ e_x` in v2's block, comes from the
+        // scatter of the measured orientation alone; corrected, it vanishes, while
+        // the direction the motion excites (v1 along the normal, `n ⊗ e_z`) keeps
+        // most of it.
+        let floor = sim
+            .truth
+            .faces
+            .iter()
+            .find(|x| x.id == ef.contacts[0].face)
+            .unwrap();
+        let dir = |block: usize, axis: usize| {
+            let mut u = DVector::<f64>::zeros(n);
+            for i in 0..3 {
+                u[block * nl + 3 * i + axis] = floor.normal[i];
+            }
+            u
+        };
+        let corrected = corrected_information(&lp, &ln);
+        let quad = |m: &DMatrix<f64>, u: &DVector<f64>| u.dot(&(m * u));
+        let (edge, height) = (dir(1, 0), dir(0, 2));
+        assert!(
+            quad(&lp, &edge) > 0.0,
+            "seed {seed}: no information along the edge"
+        );
+        assert!(
+            quad(&corrected, &edge) < 0.05 * quad(&lp, &edge),
+            "seed {seed}: corrected information along the edge {} of {}",
+            quad(&corrected, &edge),
+            quad(&lp, &edge)
+        );
+        assert!(
+            quad(&corrected, &height) > 0.5 * quad(&lp, &height),
+            "seed {seed}: corrected information along the normal {} of {}",
+            quad(&corrected, &height),
+            quad(&lp, &height)
         );
         // (The v-f pose equation is homogeneous in the lift, `c = 0`: both are zero.)
         let ediff = (&ep - &eta).amax();
@@ -135,13 +208,12 @@ fn pose_information_is_the_information_of_the_pose_equations() {
     assert_eq!(same.lambda, info.lambda);
 }
 
-/// The covariance a projection reports can come from another weight of the wrench's
-/// information than its estimate (`Information::report_wrench_weight`): the estimate,
-/// the evidence and the iteration are unchanged (bit for bit); with the estimate's own
-/// weight the covariance is the one the projection reports without it (computed there
-/// from the Hessian of the iteration, here from the report information); less
-/// information gives a larger covariance in the Loewner order (the pose part alone,
-/// ρ = 0) and more a smaller one (ρ = 1).
+/// The reported covariance (`laplace_covariance` under `Information::reported`): at a
+/// projection's own estimate and information, `laplace_covariance` is the covariance
+/// the projection reports (computed there from the Hessian of its iteration); without
+/// the pose-noise correction, `Information::reported` at the estimate's weight is the
+/// estimate's information; less information gives a larger covariance in the Loewner
+/// order (ρ = 0 against 0.3 against 1, corrected against not).
 #[test]
 fn reported_covariance_follows_its_own_information() {
     let mut checked = 0;
@@ -158,27 +230,25 @@ fn reported_covariance_follows_its_own_information() {
             .expect("information")
             .discount_wrench(&post, 0.3)
             .expect("ρ = 0.3");
-        let proj = |info: &Information| {
-            project(info, &lift, &norm, &[], &post.lin, &cfg).expect("projection")
-        };
-        let plain = proj(&est);
+        let plain = project(&est, &lift, &norm, &[], &post.lin, &cfg).expect("projection");
         assert!(plain.converged, "seed {seed}");
-        let with = |rho: f64| {
-            let p = proj(
-                &est.clone()
-                    .report_wrench_weight(&post, rho)
-                    .expect("valid weight"),
-            );
-            assert_eq!(p.x, plain.x, "seed {seed}, ρ {rho}: estimate");
-            assert_eq!(p.log_evidence, plain.log_evidence, "seed {seed}: evidence");
-            assert_eq!(p.iterations, plain.iterations);
-            p.cov
+        let cov = |info: &Information| {
+            laplace_covariance(info, &lift, &norm, &[], &plain.x, &cfg).expect("covariance")
         };
-        let same = with(0.3);
-        let rel = (&same - &plain.cov).amax() / plain.cov.amax();
+        let rel = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() / b.amax();
+        let own = cov(&est);
         assert!(
-            rel < 1e-8,
-            "seed {seed}: ρ = 0.3 reports another covariance ({rel:e})"
+            rel(&own, &plain.cov) < 1e-8,
+            "seed {seed}: {:e}",
+            rel(&own, &plain.cov)
+        );
+        let mut uncorrected = post.clone();
+        uncorrected.pose_noise_information = None;
+        let same = cov(&Information::reported(&uncorrected, 0.3).expect("ρ = 0.3"));
+        assert!(
+            rel(&same, &plain.cov) < 1e-8,
+            "seed {seed}: {:e}",
+            rel(&same, &plain.cov)
         );
         // Loewner order: the smallest eigenvalue of the difference is not negative
         // (beyond round-off), and the largest is positive.
@@ -187,20 +257,21 @@ fn reported_covariance_follows_its_own_information() {
             let e = nalgebra::SymmetricEigen::new((&d + d.transpose()) * 0.5).eigenvalues;
             (e.min() / big.amax(), e.max() / big.amax())
         };
-        let pose_only = with(0.0);
-        let (lo, hi) = order(&pose_only, &plain.cov);
-        assert!(
-            lo > -1e-9 && hi > 1e-6,
-            "seed {seed}: ρ = 0 vs 0.3: {lo:e}, {hi:e}"
-        );
-        let full = with(1.0);
-        let (lo, hi) = order(&plain.cov, &full);
-        assert!(
-            lo > -1e-9 && hi > 1e-6,
-            "seed {seed}: ρ = 0.3 vs 1: {lo:e}, {hi:e}"
-        );
+        let with = |rho: f64| cov(&Information::reported(&post, rho).expect("valid weight"));
+        let (pose_only, mid, full) = (with(0.0), with(0.3), with(1.0));
+        for (big, small, what) in [
+            (&pose_only, &mid, "ρ = 0 vs 0.3"),
+            (&mid, &full, "ρ = 0.3 vs 1"),
+            (&mid, &same, "corrected vs not"),
+        ] {
+            let (lo, hi) = order(big, small);
+            assert!(
+                lo > -1e-9 && hi > 1e-6,
+                "seed {seed}: {what}: {lo:e}, {hi:e}"
+            );
+        }
         for bad in [-0.1, 1.5, f64::NAN] {
-            assert!(est.clone().report_wrench_weight(&post, bad).is_err());
+            assert!(Information::reported(&post, bad).is_err());
         }
         checked += 1;
     }

@@ -31,8 +31,8 @@ use crate::compile::{CompiledHypothesis, CompiledLibrary};
 use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
 use crate::filter::consistency::{Snis, TransientDetector};
 use crate::filter::iekf::{
-    project, project_with_prior, unlift, CfLift, Information, Normalisation, Projection,
-    ProjectionConfig,
+    laplace_covariance, project, project_with_prior, unlift, CfLift, Information, Normalisation,
+    Projection, ProjectionConfig,
 };
 use crate::filter::nmskf::{
     default_prior_cov, relinearise_due, LiftedPosterior, Nmskf, NmskfConfig,
@@ -118,19 +118,21 @@ pub struct EngineConfig {
     /// 0.5 gave more spurious cube changes.
     pub wrench_information: f64,
     /// Weight of the wrench's geometric information in the *reported* covariances of
-    /// the features ([`Information::report_wrench_weight`]); the estimates, the
-    /// evidence and every decision are those of `wrench_information`. Default 0: the
-    /// reported covariance counts the pose equations (and the prior) only. What the
-    /// wrench says about where a contact sits along an edge or in a face, or about the
-    /// tilt of a wall the motion does not reveal, rests on the friction model and the
-    /// sign constraints, and counted even at 0.3 it made the reported 2σ far too
-    /// small there. Over 20 seeds of each built-in scenario (`cargo run --release
-    /// --example pipeline_seeds`), the final features whose error is inside the 95 %
-    /// ellipsoid of their covariance (Mahalanobis² ≤ 7.81), 0.3 → 0: the cube's wall
-    /// 0 → 1 of 20 and its vertex v4 5 → 14; `tilted_box`'s wall 2 → 4 of 10 and v4
-    /// 6 → 8 of 10; the contact-loss v2 3 → 10 of 20; the floors and v1 stay 19–20 of
-    /// 20. The positions along an edge or in a face stay overconfident (the pose
-    /// noise itself lends them information).
+    /// the features ([`Information::reported`], which also corrects the pose
+    /// equations' information for the noise of the measured poses); the estimates,
+    /// the evidence and every decision are those of `wrench_information`. Default 0:
+    /// the reported covariance counts the pose equations (and the prior) only. What
+    /// the wrench says about where a contact sits along an edge or in a face, or about
+    /// the tilt of a wall the motion does not reveal, rests on the friction model and
+    /// the sign constraints; and the pose rows, built from measured poses, lend such
+    /// unexcited directions information from the scatter of the measurements alone
+    /// (errors in the variables), which the correction removes. Over 20 seeds of each
+    /// built-in scenario (`cargo run --release --example pipeline_seeds`), the final
+    /// features whose error lies inside the 95 % ellipsoid of their covariance
+    /// (Mahalanobis² ≤ 7.81), before → after: the cube's v2 1 → 20, v3 0 → 20, v4
+    /// 5 → 18 of 20, its wall 0 → 6 of 20; `tilted_box`'s v2 0 → 19, v3 0 → 20 of 20,
+    /// wall 2 → 8 and v4 6 → 9 of 10; the contact-loss v2 3 → 19 of 20; the floors
+    /// and v1 unchanged (19–20 of 20, the Fig. 5 rows' mean (error/σ)² unchanged).
     pub covariance_wrench_information: f64,
     /// Power `τ` of the likelihood in the IEKF projections and their evidence (the
     /// power posterior, see [`Information::tempered`]; `1`, the default, is plain
@@ -392,15 +394,9 @@ fn weighted_information(
     cfg: &EngineConfig,
     post: &crate::filter::nmskf::LiftedPosterior,
 ) -> Result<Information, FilterError> {
-    let info = Information::from_posterior(post)?
+    Information::from_posterior(post)?
         .discount_wrench(post, cfg.wrench_information)?
-        .tempered(cfg.likelihood_tempering)?;
-    if cfg.covariance_wrench_information == cfg.wrench_information
-        && cfg.likelihood_tempering == 1.0
-    {
-        return Ok(info);
-    }
-    info.report_wrench_weight(post, cfg.covariance_wrench_information)
+        .tempered(cfg.likelihood_tempering)
 }
 
 /// Whether every object vertex of the model (the vertex of each v-f EC) lies within
@@ -963,17 +959,8 @@ impl<'a> Engine<'a> {
         }
         let post = cf.nmskf.posterior();
         let info = weighted_information(&self.cfg, &post)?;
-        let (base, mut merges, mut created) = self.base_overlay(cf);
-        let mut extra: Vec<Instance> = Vec::new();
-        for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
-            .into_iter()
-            .flatten()
-        {
-            if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
-                extra.push(inst);
-            }
-        }
-        let cons: Vec<&Instance> = base.iter().chain(extra.iter()).collect();
+        let selected = self.selected_instances(cf);
+        let cons: Vec<&Instance> = selected.iter().collect();
         let key = cf.selected_key.clone();
         if let Ok(p) = self.evaluate(cf, &post, &info, &cons, key.as_deref()) {
             if let Some(k) = key {
@@ -986,6 +973,43 @@ impl<'a> Engine<'a> {
             cf.last = Some(p);
         }
         Ok(())
+    }
+
+    /// The constraint sets of the selected models: the base (earlier CFs), then the
+    /// primitive model and the reduction in force.
+    fn selected_instances(&self, cf: &Cf) -> Vec<Instance> {
+        let (mut all, mut merges, mut created) = self.base_overlay(cf);
+        for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
+            .into_iter()
+            .flatten()
+        {
+            if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
+                all.push(inst);
+            }
+        }
+        all
+    }
+
+    /// The reported covariance of the selected model at its estimate: the Laplace
+    /// covariance under [`Information::reported`] (the pose equations' information
+    /// corrected for the pose noise, the wrench's at
+    /// [`EngineConfig::covariance_wrench_information`]); `None` where it fails, and
+    /// the projection's own covariance is reported.
+    fn reported_covariance(&self, cf: &Cf, p: &Projection) -> Option<nalgebra::DMatrix<f64>> {
+        let post = cf.nmskf.posterior();
+        let info = Information::reported(&post, self.cfg.covariance_wrench_information).ok()?;
+        let kinds = kinds_of(self.lib, cf.template);
+        let selected = self.selected_instances(cf);
+        let refs: Vec<&dyn Constraints> = selected.iter().map(|c| c as &dyn Constraints).collect();
+        laplace_covariance(
+            &info,
+            &CfLift::new(&kinds),
+            &Normalisation::new(&kinds),
+            &refs,
+            &p.x,
+            &self.cfg.projection,
+        )
+        .ok()
     }
 
     fn relinearise(&self, cf: &mut Cf, p: &Projection) {
@@ -1001,6 +1025,8 @@ impl<'a> Engine<'a> {
     /// Feature estimates of the CF at its current projection.
     fn features(&mut self, cf: &Cf) -> Option<FeatureSet> {
         let p = cf.last.as_ref()?;
+        let reported = self.reported_covariance(cf, p);
+        let pcov = reported.as_ref().unwrap_or(&p.cov);
         let ids = self.ids(cf);
         let tpl = &self.lib.library.templates[cf.template];
         let mut set = FeatureSet::default();
@@ -1013,7 +1039,7 @@ impl<'a> Engine<'a> {
             let kind = self.kind_name(cf.template, r);
             let n = self.lib.library.kinds[tpl.roles[r].kind].n_params();
             let cov: Vec<Vec<f64>> = (0..n)
-                .map(|i| (0..n).map(|j| p.cov[(o + i, o + j)]).collect())
+                .map(|i| (0..n).map(|j| pcov[(o + i, o + j)]).collect())
                 .collect();
             if n == 3 && kind == "vertex" {
                 let v = VertexReport {

@@ -215,9 +215,6 @@ pub struct Information {
     prior_info: DMatrix<f64>,
     /// The power `τ` of the likelihood (1 unless [`Information::tempered`]).
     tempering: f64,
-    /// The data information behind the reported covariance, when it is not `Λ`
-    /// itself ([`Information::report_wrench_weight`]).
-    report_lambda: Option<DMatrix<f64>>,
 }
 
 fn spd_inverse_logdet(
@@ -286,18 +283,14 @@ impl Information {
         Ok(self)
     }
 
-    /// Report the covariance of the projections with the wrench's information weighed
-    /// by `ρ ∈ [0, 1]`: `Λ_pose + ρ (Λ − Λ_pose)` of the plain posterior (no
-    /// tempering), whatever `Λ` the estimate and the evidence use. The estimate, the
-    /// evidence and the iteration are unchanged; only the Laplace covariance of
-    /// [`Projection::cov`] comes from this information (its Gauss–Newton Hessian at
-    /// the estimate, on the constraint manifold). No change when the posterior does
-    /// not track its pose information; a `ρ` outside `[0, 1]` is an error.
-    pub fn report_wrench_weight(
-        mut self,
-        post: &LiftedPosterior,
-        rho: f64,
-    ) -> Result<Self, FilterError> {
+    /// The information behind a reported covariance ([`laplace_covariance`]): the
+    /// wrench's weighed by `ρ ∈ [0, 1]` and the pose equations' corrected for the noise
+    /// of the measured poses, `C(Λ_pose, Λ_noise) + ρ (Λ − Λ_pose)` of the plain
+    /// posterior (no tempering). `Λ_noise` is what the pose noise alone lends the pose
+    /// rows ([`LiftedPosterior::pose_noise_information`]) and `C` removes it, between 0
+    /// and `Λ_pose` ([`corrected_information`]). Without pose information in the
+    /// posterior, the plain information; a `ρ` outside `[0, 1]` is an error.
+    pub fn reported(post: &LiftedPosterior, rho: f64) -> Result<Self, FilterError> {
         if !(0.0..=1.0).contains(&rho) {
             return Err(FilterError::InvalidSetting {
                 what: "weight of the wrench information in the reported covariance",
@@ -305,15 +298,19 @@ impl Information {
                 value: rho,
             });
         }
+        let mut info = Information::from_posterior(post)?;
         let Some((lp, _)) = &post.pose_information else {
-            return Ok(self);
+            return Ok(info);
         };
-        let full = Information::from_posterior(post)?.lambda;
-        if lp.nrows() != full.nrows() {
-            return Ok(self);
+        if lp.nrows() != info.lambda.nrows() {
+            return Ok(info);
         }
-        self.report_lambda = Some(&full * rho + lp * (1.0 - rho));
-        Ok(self)
+        let pose = match &post.pose_noise_information {
+            Some(ln) if ln.nrows() == lp.nrows() => corrected_information(lp, ln),
+            _ => lp.clone(),
+        };
+        info.lambda = (&info.lambda - lp) * rho + pose;
+        Ok(info)
     }
 
     /// Data information of a lifted posterior.
@@ -350,9 +347,31 @@ impl Information {
             prior_px: post.prior_px.clone(),
             prior_info,
             tempering: 1.0,
-            report_lambda: None,
         })
     }
+}
+
+/// The information `Λ` less the part `N` that noise alone would give, kept between 0
+/// and `Λ` in the Loewner order: `S (I − S⁺ N S⁺)₊ S` with `S = Λ^{1/2}` (`⁺` the
+/// pseudo-inverse, `(·)₊` the eigenvalues clamped at 0). In a direction where `N`
+/// reaches `Λ` nothing is left; where `N ≪ Λ`, nearly `Λ`. (Clamping `Λ − N` itself
+/// at 0 could exceed `Λ` in other directions.)
+pub fn corrected_information(lambda: &DMatrix<f64>, noise: &DMatrix<f64>) -> DMatrix<f64> {
+    let sym = |m: &DMatrix<f64>| (m + m.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(sym(lambda));
+    let top = eig.eigenvalues.amax().max(0.0);
+    let tol = 1e-12 * top;
+    let root = eig
+        .eigenvalues
+        .map(|v| if v > tol { v.sqrt() } else { 0.0 });
+    let inv_root = root.map(|v| if v > 0.0 { 1.0 / v } else { 0.0 });
+    let v = &eig.eigenvectors;
+    let s = v * DMatrix::from_diagonal(&root) * v.transpose();
+    let si = v * DMatrix::from_diagonal(&inv_root) * v.transpose();
+    let m = SymmetricEigen::new(sym(&(&si * sym(noise) * &si)));
+    let keep = m.eigenvalues.map(|mu| (1.0 - mu).max(0.0));
+    let inner = &m.eigenvectors * DMatrix::from_diagonal(&keep) * m.eigenvectors.transpose();
+    sym(&(&s * inner * &s))
 }
 
 /// Settings of the projection.
@@ -940,15 +959,7 @@ pub fn project_with_prior(
     // The reported covariance counts the data once per sample: with a power
     // likelihood, the Hessian of its data part divided by τ (the estimate and the
     // evidence stay the power posterior's).
-    let a_cov = if let Some(lr) = &info.report_lambda {
-        // The Gauss–Newton Hessian of the report information at the estimate.
-        let (nl, mut g, mut jg) = (lift.n_lift(), vec![0.0; lift.n_lift()], Vec::new());
-        jg.resize(nl * nx, 0.0);
-        lift.eval(x.as_slice(), &mut g, &mut jg);
-        let jm = DMatrix::from_row_slice(nl, nx, &jg);
-        let h = jm.transpose() * lr * &jm + &info.prior_info;
-        t.transpose() * h * &t
-    } else if info.tempering < 1.0 {
+    let a_cov = if info.tempering < 1.0 {
         let h = (&hess - &info.prior_info) / info.tempering + &info.prior_info;
         t.transpose() * h * &t
     } else {
@@ -994,6 +1005,52 @@ pub fn project_with_prior(
         dof: t.ncols(),
         prior_normaliser,
     })
+}
+
+/// The Laplace covariance of a model at `x` under `info`: `T (Tᵀ H T)⁻¹ Tᵀ` with `T`
+/// an orthonormal basis of the tangent space of the constraints (the normalisation
+/// and `reduction`) at `x` and `H = Jᵀ Λ J + P₀⁻¹` the Gauss–Newton Hessian of the
+/// objective of eq. (19)–(22) (`J` the lift's Jacobian). At a projection's own
+/// estimate and information it is the covariance the projection reports; with
+/// [`Information::reported`], the reported covariance of the engine's features.
+pub fn laplace_covariance(
+    info: &Information,
+    lift: &dyn Lift,
+    normalisation: &dyn Constraints,
+    reduction: &[&dyn Constraints],
+    x: &DVector<f64>,
+    cfg: &ProjectionConfig,
+) -> Result<DMatrix<f64>, FilterError> {
+    let nx = lift.n_x();
+    if x.len() != nx || info.prior_info.nrows() != nx {
+        return Err(FilterError::Dimension {
+            what: "IEKF state",
+            expected: nx,
+            found: x.len(),
+        });
+    }
+    let mut sets: Vec<&dyn Constraints> = vec![normalisation];
+    sets.extend_from_slice(reduction);
+    let mut st = Stacked::new(sets, nx);
+    let (_, cm) = st.eval(x.as_slice());
+    let t = null_basis(&cm, cfg.rank_tol);
+    if t.ncols() == 0 {
+        return Ok(DMatrix::zeros(nx, nx));
+    }
+    let nl = lift.n_lift();
+    let (mut g, mut jg) = (vec![0.0; nl], vec![0.0; nl * nx]);
+    lift.eval(x.as_slice(), &mut g, &mut jg);
+    let jm = DMatrix::from_row_slice(nl, nx, &jg);
+    let h = jm.transpose() * &info.lambda * &jm + &info.prior_info;
+    let ai = (t.transpose() * h * &t)
+        .cholesky()
+        .map(|c| c.inverse())
+        .ok_or(FilterError::NotPositiveDefinite {
+            what: "IEKF information on the constraint manifold",
+            dim: t.ncols(),
+        })?;
+    let cov = &t * ai * t.transpose();
+    Ok((&cov + cov.transpose()) * 0.5)
 }
 
 /// A starting point for the projection from a lifted mean (the paper: "setting the

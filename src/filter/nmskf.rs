@@ -237,6 +237,95 @@ pub struct LiftedPosterior {
     /// The pose equations' own information `(Σ Hᵀ R⁻¹ H, Σ Hᵀ R⁻¹ y)` in the lift, when
     /// tracked (see [`Information::discount_wrench`](crate::filter::iekf::Information::discount_wrench)).
     pub pose_information: Option<(DMatrix<f64>, DVector<f64>)>,
+    /// The information the pose noise alone lends the pose equations, when tracked:
+    /// `Σ E[δHᵀ R⁻¹ δH]` with `δH` the change of the rows `H` (built from the
+    /// *measured* pose) under the pose noise `Σ_pose`. A direction the motion does not
+    /// excite (a vertex along an edge that stays on its face, the tilt of a wall about
+    /// the line a vertex slides on) still gets information from the scatter of the
+    /// measured poses, which the linear model counts as excitation (errors in the
+    /// variables); `Λ_pose − this` is the corrected information (corrected least
+    /// squares), zero there and nearly `Λ_pose` where the motion excites.
+    pub pose_noise_information: Option<DMatrix<f64>>,
+}
+
+/// Add one sample's `E[δHᵀ R⁻¹ δH]` to the blocks on and above the diagonal of
+/// `acc` (see [`LiftedPosterior::pose_noise_information`]; the lower blocks are
+/// their transposes, filled in by [`Nmskf::pose_noise_information`]). With `δz = L ξ`
+/// (`L` a Cholesky factor of `Σ_pose`, `ξ ~ N(0, I)`) and `d_j(κ)` the derivative of
+/// a row of kind `κ` along the column `l_j` (central differences of
+/// [`ContactModel::pose_row`](crate::model::ContactModel::pose_row), which depends on
+/// the pose and the kind only), block `(a, b)` gains `R⁻¹_ab Σ_j d_j(κ_a) d_j(κ_b)ᵀ`.
+fn accumulate_pose_noise_information(
+    acc: &mut DMatrix<f64>,
+    blocks: &[Block],
+    pose: &Pose,
+    sigma_pose: &Matrix6<f64>,
+    ri: &DMatrix<f64>,
+) {
+    let Some(l) = sigma_pose.cholesky() else {
+        return;
+    };
+    let l = l.l();
+    // The rows are linear in t and smooth in R: a step of a thousandth of the noise.
+    let h = 1e-3;
+    let mut kinds: Vec<EcKind> = Vec::new();
+    for b in blocks {
+        if !kinds.contains(&b.kind) {
+            kinds.push(b.kind);
+        }
+    }
+    // Per kind, the six derivatives (columns of an nl × 6 matrix).
+    let ds: Vec<DMatrix<f64>> = kinds
+        .iter()
+        .map(|kind| {
+            let model = kind.model();
+            let nl = model.n_lift();
+            let (mut up, mut dn) = (vec![0.0; nl], vec![0.0; nl]);
+            let mut d = DMatrix::zeros(nl, 6);
+            for j in 0..6 {
+                let dz = l.column(j).into_owned() * h;
+                model.pose_row(&pose.perturbed(&dz), &mut up);
+                model.pose_row(&pose.perturbed(&-dz), &mut dn);
+                for i in 0..nl {
+                    d[(i, j)] = (up[i] - dn[i]) / (2.0 * h);
+                }
+            }
+            d
+        })
+        .collect();
+    let idx = |k: EcKind| kinds.iter().position(|x| *x == k).unwrap_or(0);
+    // Σ_j d_j(κ_a) d_j(κ_b)ᵀ per pair of kinds, as its non-zero entries (row, column,
+    // value), computed on first use (for v-f the R and t parts only: 90 of 169).
+    let nk = kinds.len();
+    let mut outer: Vec<Option<Vec<(usize, usize, f64)>>> = vec![None; nk * nk];
+    let n = acc.nrows();
+    let am = acc.as_mut_slice();
+    for (ai, ba) in blocks.iter().enumerate() {
+        let ka = idx(ba.kind);
+        for (bi, bb) in blocks.iter().enumerate().skip(ai) {
+            let w = 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]);
+            if w == 0.0 {
+                continue;
+            }
+            let kb = idx(bb.kind);
+            let m = outer[ka * nk + kb].get_or_insert_with(|| {
+                let (da, db) = (&ds[ka], &ds[kb]);
+                let mut m = Vec::new();
+                for c in 0..db.nrows() {
+                    for r in 0..da.nrows() {
+                        let v: f64 = (0..6).map(|j| da[(r, j)] * db[(c, j)]).sum();
+                        if v != 0.0 {
+                            m.push((r, c, v));
+                        }
+                    }
+                }
+                m
+            });
+            for &(r, c, v) in m.iter() {
+                am[(bb.offset + c) * n + ba.offset + r] += w * v;
+            }
+        }
+    }
 }
 
 /// The NMSKF of one contact formation.
@@ -257,6 +346,10 @@ pub struct Nmskf {
     /// depend on the wrench model.
     pose_info: DMatrix<f64>,
     pose_eta: DVector<f64>,
+    /// The part of `pose_info` that the pose noise alone would put there,
+    /// `Σ E[δHᵀ R⁻¹ δH]` over the noise of the measured pose in the rows `H`
+    /// (errors in the variables: see [`LiftedPosterior::pose_noise_information`]).
+    pose_noise_info: DMatrix<f64>,
     log_evidence: f64,
     /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
     /// contact points for the friction model.
@@ -419,6 +512,7 @@ impl Nmskf {
             ties: Vec::new(),
             pose_info: DMatrix::zeros(0, 0),
             pose_eta: DVector::zeros(0),
+            pose_noise_info: DMatrix::zeros(0, 0),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
             mu_stats: (0.0, 0.0, 0),
@@ -445,6 +539,22 @@ impl Nmskf {
     /// above the block diagonal, and their transposes below it.
     fn pose_information(&self) -> DMatrix<f64> {
         let mut m = self.pose_info.clone();
+        for (ai, ba) in self.blocks.iter().enumerate() {
+            let nla = ba.kind.model().n_lift();
+            for bb in &self.blocks[ai + 1..] {
+                let nlb = bb.kind.model().n_lift();
+                let upper = m.view((ba.offset, bb.offset), (nla, nlb)).transpose();
+                m.view_mut((bb.offset, ba.offset), (nlb, nla))
+                    .copy_from(&upper);
+            }
+        }
+        m
+    }
+
+    /// The pose noise's information `Σ E[δHᵀ R⁻¹ δH]`: the accumulated blocks on and
+    /// above the block diagonal, and their transposes below it.
+    fn pose_noise_information(&self) -> DMatrix<f64> {
+        let mut m = self.pose_noise_info.clone();
         for (ai, ba) in self.blocks.iter().enumerate() {
             let nla = ba.kind.model().n_lift();
             for bb in &self.blocks[ai + 1..] {
@@ -528,6 +638,10 @@ impl Nmskf {
         let mut pi = DMatrix::zeros(n, n);
         pi.view_mut((0, 0), (off, off)).copy_from(&self.pose_info);
         self.pose_info = pi;
+        let mut pni = DMatrix::zeros(n, n);
+        pni.view_mut((0, 0), (off, off))
+            .copy_from(&self.pose_noise_info);
+        self.pose_noise_info = pni;
         let mut pe = DVector::zeros(n);
         pe.rows_mut(0, off).copy_from(&self.pose_eta);
         self.pose_eta = pe;
@@ -568,6 +682,11 @@ impl Nmskf {
             .remove_rows(b.offset, nl)
             .remove_columns(b.offset, nl);
         self.pose_eta = self.pose_eta.clone().remove_rows(b.offset, nl);
+        self.pose_noise_info = self
+            .pose_noise_info
+            .clone()
+            .remove_rows(b.offset, nl)
+            .remove_columns(b.offset, nl);
         self.ties.retain(|&(a, b)| a != i && b != i);
         for t in self.ties.iter_mut() {
             t.0 -= usize::from(t.0 > i);
@@ -854,6 +973,7 @@ impl Nmskf {
             p,
             pose_info,
             pose_eta,
+            pose_noise_info,
             scratch: sc,
             ..
         } = self;
@@ -1310,6 +1430,13 @@ impl Nmskf {
                         pose_eta[ba.offset + ia] += va * wy;
                     }
                 }
+                accumulate_pose_noise_information(
+                    pose_noise_info,
+                    blocks,
+                    &sample.pose,
+                    &cfg.noise.pose,
+                    &ri,
+                );
             }
         }
         // P Hᵀ: a pose row touches its block only; the dense wrench rows share each
@@ -1636,6 +1763,10 @@ impl Nmskf {
                 .cfg
                 .track_pose_information
                 .then(|| (self.pose_information(), self.pose_eta.clone())),
+            pose_noise_information: self
+                .cfg
+                .track_pose_information
+                .then(|| self.pose_noise_information()),
         }
     }
 }
