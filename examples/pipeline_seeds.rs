@@ -21,8 +21,7 @@
 //! off-centre box, a tilted floor and a skew wall) is the scenario none of the
 //! engine's settings was chosen on.
 
-use nalgebra::{DMatrix, DVector, SymmetricEigen};
-use polyfeat::compare::{fig5_rows, match_features, transitions_seen};
+use polyfeat::compare::{fig5_rows, mahalanobis2, match_features, transitions_seen};
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
 use polyfeat::engine::{run, EngineConfig};
@@ -286,26 +285,4 @@ struct FeatureStats {
     id: String,
     errors: Vec<[f64; 2]>,
     m2: Vec<f64>,
-}
-
-/// `eᵀ C⁺ e` with the pseudo-inverse of the symmetric covariance `C` (eigenvalues
-/// below 1e-12 of the largest dropped: the unit-normal direction of a face).
-fn mahalanobis2(e: &[f64], cov: &[Vec<f64>]) -> f64 {
-    let n = e.len();
-    if cov.len() != n || cov.iter().any(|r| r.len() != n) {
-        return f64::INFINITY;
-    }
-    let c = DMatrix::from_fn(n, n, |i, j| 0.5 * (cov[i][j] + cov[j][i]));
-    let eig = SymmetricEigen::new(c);
-    let max = eig.eigenvalues.amax();
-    let ev = DVector::from_column_slice(e);
-    let mut m2 = 0.0;
-    for k in 0..n {
-        let l = eig.eigenvalues[k];
-        if l > 1e-12 * max && l > 0.0 {
-            let p = eig.eigenvectors.column(k).dot(&ev);
-            m2 += p * p / l;
-        }
-    }
-    m2
 }

@@ -385,3 +385,66 @@ pub fn transitions_seen(model: &ModelReport, truth: &Truth, before: usize) -> Tr
         spurious,
     }
 }
+
+/// `eᵀ C⁺ e`: the squared Mahalanobis length of an error `e` under a reported
+/// covariance `C` (row-major rows), with the pseudo-inverse over the eigenvalues
+/// above 1e-12 of the largest (a face's 4 × 4 covariance over `a, b, c, d` has rank 3:
+/// the unit normal). With a right covariance of rank `r` it is χ²(r)-distributed.
+/// `+∞` when `C` is not `e.len()` square.
+pub fn mahalanobis2(e: &[f64], cov: &[Vec<f64>]) -> f64 {
+    use nalgebra::{DMatrix, DVector, SymmetricEigen};
+    let n = e.len();
+    if cov.len() != n || cov.iter().any(|r| r.len() != n) {
+        return f64::INFINITY;
+    }
+    let c = DMatrix::from_fn(n, n, |i, j| 0.5 * (cov[i][j] + cov[j][i]));
+    let eig = SymmetricEigen::new(c);
+    let top = eig.eigenvalues.amax();
+    let ev = DVector::from_column_slice(e);
+    (0..n)
+        .filter(|&k| eig.eigenvalues[k] > 1e-12 * top && eig.eigenvalues[k] > 0.0)
+        .map(|k| eig.eigenvectors.column(k).dot(&ev).powi(2) / eig.eigenvalues[k])
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::mahalanobis2;
+
+    /// Closed form: a diagonal covariance gives `Σ eᵢ²/σᵢ²`; a rank-deficient one
+    /// ignores the error along its null direction; a wrong shape is infinite.
+    #[test]
+    fn mahalanobis_of_known_covariances() {
+        let d = vec![
+            vec![4.0, 0.0, 0.0],
+            vec![0.0, 1.0, 0.0],
+            vec![0.0, 0.0, 0.25],
+        ];
+        let v = mahalanobis2(&[2.0, 1.0, 1.0], &d);
+        assert!((v - (1.0 + 1.0 + 4.0)).abs() < 1e-12, "{v}");
+        // Rotated by 45° about z: the same value for the rotated error.
+        let (c, s) = (0.5f64.sqrt(), 0.5f64.sqrt());
+        let r = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let rot = |m: &Vec<Vec<f64>>| -> Vec<Vec<f64>> {
+            (0..3)
+                .map(|i| {
+                    (0..3)
+                        .map(|j| {
+                            (0..3)
+                                .map(|k| (0..3).map(|l| r[i][k] * m[k][l] * r[j][l]).sum::<f64>())
+                                .sum()
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        let e = [2.0, 1.0, 1.0];
+        let re: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|k| r[i][k] * e[k]).sum())
+            .collect();
+        assert!((mahalanobis2(&re, &rot(&d)) - 6.0).abs() < 1e-9);
+        let singular = vec![vec![1.0, 0.0], vec![0.0, 0.0]];
+        assert!((mahalanobis2(&[3.0, 100.0], &singular) - 9.0).abs() < 1e-12);
+        assert!(mahalanobis2(&[1.0], &singular).is_infinite());
+    }
+}

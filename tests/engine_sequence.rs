@@ -134,3 +134,61 @@ fn feature_ids_are_consecutive_across_false_alarms() {
         "no false alarm in these runs: the test does not exercise the candidates' naming"
     );
 }
+
+/// The reported covariances cover the simulator's truth (issue 4: the 2σ must be
+/// right): over 20 contact-loss seeds, each final vertex and face error lies inside
+/// the 95 % ellipsoid of its covariance (Mahalanobis² ≤ χ²₀.₉₅(3) = 7.81) on at least
+/// 17 of them (a calibrated covariance fails that with probability 1.6 %). This holds
+/// for `v2` too, whose position along the edge it shares with `v1` no pose ever
+/// reveals (the edge stays on the floor): its reported uncertainty there must be
+/// large, not the centimetre the measured poses' scatter lends the pose equations.
+#[test]
+fn reported_covariances_cover_the_truth() {
+    use polyfeat::compare::mahalanobis2 as m2;
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let mut inside: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    for seed in 0..20u64 {
+        let sim = simulate(&scenario("contact_loss").unwrap(), seed).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let m = polyfeat::compare::match_features(&out.model, &sim.truth);
+        for (tv, ev) in &m.vertices {
+            let t = sim.truth.vertex(tv).unwrap();
+            let v = out
+                .model
+                .object_vertices
+                .iter()
+                .find(|v| &v.id == ev)
+                .unwrap();
+            let e: Vec<f64> = (0..3).map(|i| v.position[i] - t.position[i]).collect();
+            let c = inside.entry(tv.clone()).or_default();
+            c.0 += usize::from(m2(&e, &v.covariance) <= 7.81);
+            c.1 += 1;
+        }
+        for (tf, ef) in &m.faces {
+            let t = sim.truth.face(tf).unwrap();
+            let f = out
+                .model
+                .environment_faces
+                .iter()
+                .find(|f| &f.id == ef)
+                .unwrap();
+            let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
+            e.push(f.offset - t.offset);
+            let c = inside.entry(tf.clone()).or_default();
+            c.0 += usize::from(m2(&e, &f.covariance) <= 7.81);
+            c.1 += 1;
+        }
+    }
+    // Every feature the scenario touches, on every seed.
+    let ids: Vec<&str> = inside.keys().map(|k| k.as_str()).collect();
+    assert_eq!(ids, ["f1", "f2", "v1", "v2", "v4"]);
+    for (id, (ok, n)) in &inside {
+        assert_eq!(*n, 20, "{id} matched on {n} seeds");
+        assert!(
+            *ok >= 17,
+            "{id}: inside its 95 % ellipsoid on {ok} of {n} seeds"
+        );
+    }
+}
