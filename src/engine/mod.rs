@@ -70,8 +70,18 @@ pub struct EngineConfig {
     pub transient_window: usize,
     /// Transient boundary probability.
     pub transient_boundary: f64,
-    /// Samples collected after a detection before candidates are compared.
+    /// Samples collected after a detection before candidates are compared...
     pub decision_window: usize,
+    /// ... and at least this many seconds of them (at the demonstration's median
+    /// sampling interval). What tells a new contact's place apart (at an existing
+    /// vertex, on an edge, a new vertex) is the motion after it, which a higher rate
+    /// samples more densely but not sooner: 20 samples are 2 s at the paper's 10 Hz
+    /// and 0.8 s at 25 Hz, where the decision then fell inside the pause after a gain.
+    /// On `tilted_box` (25 Hz; `cargo run --release --example pipeline_seeds 40`),
+    /// 2 s against 20 samples: 12 spurious CF changes instead of 60, all 160
+    /// transitions found (158), 143 within 6 samples after their transient (141), 21
+    /// clean runs of 40 (16); no change at 10 Hz.
+    pub decision_seconds: f64,
     /// Re-compare the reduced models after this many samples (IV-C step 5)...
     pub reevaluate_every: usize,
     /// ... or after this share of the CF's age, when that is longer.
@@ -169,6 +179,7 @@ impl Default for EngineConfig {
             transient_window: 6,
             transient_boundary: 0.60,
             decision_window: 20,
+            decision_seconds: 2.0,
             reevaluate_every: 100,
             min_gain_novelty: 0.05,
             reevaluate_growth: 0.5,
@@ -1112,6 +1123,22 @@ impl<'a> Engine<'a> {
     }
 }
 
+/// How many samples of `samples` span `seconds`, at their median sampling interval
+/// (0 when the interval is not positive or there are fewer than two samples).
+fn samples_in(seconds: f64, samples: &[Sample]) -> usize {
+    let mut dt: Vec<f64> = samples.windows(2).map(|w| w[1].t - w[0].t).collect();
+    if dt.is_empty() || seconds.is_nan() || seconds <= 0.0 {
+        return 0;
+    }
+    dt.sort_by(f64::total_cmp);
+    let med = dt[dt.len() / 2];
+    if med > 0.0 && med.is_finite() {
+        (seconds / med).round().min(1e9) as usize
+    } else {
+        0
+    }
+}
+
 /// Feature ids of roles: keys mapped through the merges (transitively).
 fn resolve_ids(keys: &[String], merges: &[(String, String)]) -> Vec<String> {
     keys.iter()
@@ -1181,6 +1208,9 @@ pub fn run(
         return Err(EngineError::Empty);
     }
     check_layout(lib)?;
+    let decision_window = cfg
+        .decision_window
+        .max(samples_in(cfg.decision_seconds, samples));
     let free = lib
         .library
         .free
@@ -1264,7 +1294,7 @@ pub fn run(
             labels.push(Label::Cf(usize::MAX));
             trace.push(t_row(f64::NAN, None));
             decomposition.push(DecompositionRow::empty(s.t));
-            if buf.len() < cfg.decision_window {
+            if buf.len() < decision_window {
                 continue;
             }
             let (det, snap, buf) = (*det, snap.clone(), buf.clone());
@@ -2005,6 +2035,35 @@ mod tests {
             }
         }
         assert_eq!(checked, 8);
+    }
+
+    /// The decision window in seconds becomes samples at the median interval: 2 s
+    /// are 20 samples at 10 Hz and 50 at 25 Hz, a dropout (one long gap) does not
+    /// change that, and without a positive interval the seconds give no samples.
+    #[test]
+    fn seconds_are_counted_at_the_median_sampling_interval() {
+        let at = |ts: &[f64]| -> Vec<Sample> {
+            ts.iter()
+                .map(|&t| Sample {
+                    t,
+                    pose: Pose::identity(),
+                    wrench: nalgebra::Vector6::zeros(),
+                })
+                .collect()
+        };
+        let ten: Vec<f64> = (0..100).map(|i| i as f64 * 0.1).collect();
+        assert_eq!(samples_in(2.0, &at(&ten)), 20);
+        let mut gap = ten.clone();
+        for t in gap.iter_mut().skip(50) {
+            *t += 3.0;
+        }
+        assert_eq!(samples_in(2.0, &at(&gap)), 20);
+        let fast: Vec<f64> = (0..100).map(|i| i as f64 * 0.04).collect();
+        assert_eq!(samples_in(2.0, &at(&fast)), 50);
+        assert_eq!(samples_in(2.0, &at(&[0.0])), 0);
+        assert_eq!(samples_in(2.0, &at(&[1.0, 1.0, 1.0])), 0);
+        assert_eq!(samples_in(0.0, &at(&ten)), 0);
+        assert_eq!(samples_in(f64::NAN, &at(&ten)), 0);
     }
 
     #[test]
