@@ -965,19 +965,7 @@ pub fn project_with_prior(
     } else {
         a.clone()
     };
-    let cov = if t.ncols() > 0 {
-        let ai = a_cov
-            .cholesky()
-            .map(|c| c.inverse())
-            .ok_or(FilterError::NotPositiveDefinite {
-                what: "IEKF information on the constraint manifold",
-                dim: t.ncols(),
-            })?;
-        &t * ai * t.transpose()
-    } else {
-        DMatrix::zeros(nx, nx)
-    };
-    let cov = (&cov + cov.transpose()) * 0.5;
+    let cov = tangent_covariance(&t, a_cov, nx)?;
     // Prior normaliser on the manifold.
     let prior_normaliser = match prior_normaliser {
         Some(v) => v,
@@ -1034,22 +1022,32 @@ pub fn laplace_covariance(
     let mut st = Stacked::new(sets, nx);
     let (_, cm) = st.eval(x.as_slice());
     let t = null_basis(&cm, cfg.rank_tol);
-    if t.ncols() == 0 {
-        return Ok(DMatrix::zeros(nx, nx));
-    }
     let nl = lift.n_lift();
     let (mut g, mut jg) = (vec![0.0; nl], vec![0.0; nl * nx]);
     lift.eval(x.as_slice(), &mut g, &mut jg);
     let jm = DMatrix::from_row_slice(nl, nx, &jg);
     let h = jm.transpose() * &info.lambda * &jm + &info.prior_info;
-    let ai = (t.transpose() * h * &t)
+    tangent_covariance(&t, t.transpose() * h * &t, nx)
+}
+
+/// `T A⁻¹ Tᵀ` (symmetrised) for the information `A` on the tangent space with basis
+/// `T` (n × k); zero when `k = 0`, an error when `A` is not positive definite.
+fn tangent_covariance(
+    t: &DMatrix<f64>,
+    a: DMatrix<f64>,
+    n: usize,
+) -> Result<DMatrix<f64>, FilterError> {
+    if t.ncols() == 0 {
+        return Ok(DMatrix::zeros(n, n));
+    }
+    let ai = a
         .cholesky()
         .map(|c| c.inverse())
         .ok_or(FilterError::NotPositiveDefinite {
             what: "IEKF information on the constraint manifold",
             dim: t.ncols(),
         })?;
-    let cov = &t * ai * t.transpose();
+    let cov = t * ai * t.transpose();
     Ok((&cov + cov.transpose()) * 0.5)
 }
 
