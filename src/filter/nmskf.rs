@@ -535,26 +535,20 @@ impl Nmskf {
         self.blocks.len()
     }
 
-    /// The pose equations' information `Σ Hᵀ R⁻¹ H`: the accumulated blocks on and
-    /// above the block diagonal, and their transposes below it.
+    /// The pose equations' information `Σ Hᵀ R⁻¹ H`.
     fn pose_information(&self) -> DMatrix<f64> {
-        let mut m = self.pose_info.clone();
-        for (ai, ba) in self.blocks.iter().enumerate() {
-            let nla = ba.kind.model().n_lift();
-            for bb in &self.blocks[ai + 1..] {
-                let nlb = bb.kind.model().n_lift();
-                let upper = m.view((ba.offset, bb.offset), (nla, nlb)).transpose();
-                m.view_mut((bb.offset, ba.offset), (nlb, nla))
-                    .copy_from(&upper);
-            }
-        }
-        m
+        self.symmetric_from_upper_blocks(&self.pose_info)
     }
 
-    /// The pose noise's information `Σ E[δHᵀ R⁻¹ δH]`: the accumulated blocks on and
-    /// above the block diagonal, and their transposes below it.
+    /// The pose noise's information `Σ E[δHᵀ R⁻¹ δH]`.
     fn pose_noise_information(&self) -> DMatrix<f64> {
-        let mut m = self.pose_noise_info.clone();
+        self.symmetric_from_upper_blocks(&self.pose_noise_info)
+    }
+
+    /// A block-symmetric matrix over the ECs' lifts from its accumulated blocks on and
+    /// above the block diagonal (their transposes below it).
+    fn symmetric_from_upper_blocks(&self, upper_blocks: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut m = upper_blocks.clone();
         for (ai, ba) in self.blocks.iter().enumerate() {
             let nla = ba.kind.model().n_lift();
             for bb in &self.blocks[ai + 1..] {
