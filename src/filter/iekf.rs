@@ -443,6 +443,16 @@ impl<'a> Stacked<'a> {
             jac: vec![0.0; m * n_x],
         }
     }
+    /// The normalisation of the unit normals, then the reduction's sets.
+    fn with_normalisation(
+        normalisation: &'a dyn Constraints,
+        reduction: &[&'a dyn Constraints],
+        n_x: usize,
+    ) -> Self {
+        let mut sets: Vec<&dyn Constraints> = vec![normalisation];
+        sets.extend_from_slice(reduction);
+        Stacked::new(sets, n_x)
+    }
     /// [`Stacked::eval`] restricted to the rows in `keep`.
     fn eval_rows(&mut self, x: &[f64], keep: &[usize]) -> (DVector<f64>, DMatrix<f64>) {
         let (cv, cm) = self.eval(x);
@@ -943,9 +953,7 @@ pub fn project_with_prior(
             found: x_init.len(),
         });
     }
-    let mut sets: Vec<&dyn Constraints> = vec![normalisation];
-    sets.extend_from_slice(reduction);
-    let mut st = Stacked::new(sets, nx);
+    let mut st = Stacked::with_normalisation(normalisation, reduction, nx);
     let Minimum {
         x,
         t,
@@ -1017,9 +1025,7 @@ pub fn laplace_covariance(
             found: x.len(),
         });
     }
-    let mut sets: Vec<&dyn Constraints> = vec![normalisation];
-    sets.extend_from_slice(reduction);
-    let mut st = Stacked::new(sets, nx);
+    let mut st = Stacked::with_normalisation(normalisation, reduction, nx);
     let (_, cm) = st.eval(x.as_slice());
     let t = null_basis(&cm, cfg.rank_tol);
     let nl = lift.n_lift();

@@ -248,6 +248,13 @@ pub struct LiftedPosterior {
     pub pose_noise_information: Option<DMatrix<f64>>,
 }
 
+/// `m` in the leading block of an `n × n` zero matrix (a new EC's rows and columns).
+fn zero_padded(m: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
+    let mut out = DMatrix::zeros(n, n);
+    out.view_mut((0, 0), (m.nrows(), m.ncols())).copy_from(m);
+    out
+}
+
 /// Add one sample's `E[δHᵀ R⁻¹ δH]` to the blocks on and above the diagonal of
 /// `acc` (see [`LiftedPosterior::pose_noise_information`]; the lower blocks are
 /// their transposes, filled in by [`Nmskf::pose_noise_information`]). With `δz = L ξ`
@@ -629,13 +636,8 @@ impl Nmskf {
         pp.view_mut((off, off), (nl, nl)).copy_from(&p_b);
         self.prior_mu = pm;
         self.prior_p = pp;
-        let mut pi = DMatrix::zeros(n, n);
-        pi.view_mut((0, 0), (off, off)).copy_from(&self.pose_info);
-        self.pose_info = pi;
-        let mut pni = DMatrix::zeros(n, n);
-        pni.view_mut((0, 0), (off, off))
-            .copy_from(&self.pose_noise_info);
-        self.pose_noise_info = pni;
+        self.pose_info = zero_padded(&self.pose_info, n);
+        self.pose_noise_info = zero_padded(&self.pose_noise_info, n);
         let mut pe = DVector::zeros(n);
         pe.rows_mut(0, off).copy_from(&self.pose_eta);
         self.pose_eta = pe;
@@ -659,28 +661,17 @@ impl Nmskf {
         let b = self.blocks.remove(i);
         let nl = b.kind.model().n_lift();
         self.mu = self.mu.clone().remove_rows(b.offset, nl);
-        self.p = self
-            .p
-            .clone()
-            .remove_rows(b.offset, nl)
-            .remove_columns(b.offset, nl);
+        let without = |m: &DMatrix<f64>| {
+            m.clone()
+                .remove_rows(b.offset, nl)
+                .remove_columns(b.offset, nl)
+        };
+        self.p = without(&self.p);
         self.prior_mu = self.prior_mu.clone().remove_rows(b.offset, nl);
-        self.prior_p = self
-            .prior_p
-            .clone()
-            .remove_rows(b.offset, nl)
-            .remove_columns(b.offset, nl);
-        self.pose_info = self
-            .pose_info
-            .clone()
-            .remove_rows(b.offset, nl)
-            .remove_columns(b.offset, nl);
+        self.prior_p = without(&self.prior_p);
+        self.pose_info = without(&self.pose_info);
         self.pose_eta = self.pose_eta.clone().remove_rows(b.offset, nl);
-        self.pose_noise_info = self
-            .pose_noise_info
-            .clone()
-            .remove_rows(b.offset, nl)
-            .remove_columns(b.offset, nl);
+        self.pose_noise_info = without(&self.pose_noise_info);
         self.ties.retain(|&(a, b)| a != i && b != i);
         for t in self.ties.iter_mut() {
             t.0 -= usize::from(t.0 > i);
