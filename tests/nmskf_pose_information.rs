@@ -4,7 +4,9 @@
 //! (`Information::discount_wrench`). Independent check: the same sums recomputed from
 //! the contact model's own pose rows (`ContactModel::pose_row`, eq. 2 as a linear
 //! function of the lift) and pose-noise Jacobians on CF2 (e-f) of `cube_in_corner`,
-//! with the friction model and sign constraints active in the filter.
+//! with the friction model and sign constraints active in the filter. And the
+//! reported covariance of a direction no motion excites: the tilt of the cube's wall
+//! in CF4, against the geometry (the pose equations cannot see it).
 
 use nalgebra::{DMatrix, DVector};
 use polyfeat::filter::iekf::{
@@ -273,6 +275,150 @@ fn reported_covariance_follows_its_own_information() {
         for bad in [-0.1, 1.5, f64::NAN] {
             assert!(Information::reported(&post, bad).is_err());
         }
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+/// `x[a] = x[b]` for each pair (the floor ECs' faces tied to the first one's).
+struct Tied(Vec<(usize, usize)>);
+
+impl polyfeat::filter::Constraints for Tied {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let n = x.len();
+        for (r, &(a, b)) in self.0.iter().enumerate() {
+            res[r] = x[a] - x[b];
+            jac[r * n + a] = 1.0;
+            jac[r * n + b] = -1.0;
+        }
+    }
+    fn add_curvature(&self, _x: &[f64], _l: &[f64], _h: &mut DMatrix<f64>) -> bool {
+        true
+    }
+}
+
+/// The wall's tilt in CF4 of `cube_in_corner` (the cube flat on the floor, one vertex
+/// on the wall): every point of the cube moves horizontally, so the plane of the wall
+/// is known only up to a rotation about the horizontal line its contact slides on,
+/// and the pose equations say nothing about that rotation; neither does the wrench
+/// without friction (the vertical share of the wall's force is carried as well by the
+/// floor's three contacts). With the true contacts (three on the floor, faces tied,
+/// one on the wall) and the wall started 20° off about that line, the reported
+/// covariance (`Information::reported`, the pose equations' information corrected for
+/// the scatter of the measured poses) keeps the tilt unknown, and covers the error of
+/// the engine's estimate (the projection at ρ = 0.3); the plain pose information,
+/// which counts that scatter as excitation, would claim the tilt to ≈ 8° and not
+/// cover it.
+#[test]
+fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
+    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+    let mut checked = 0;
+    for seed in 0..3 {
+        let sim = simulate(&scenario("cube_in_corner").expect("scenario"), seed).expect("simulate");
+        let seg = sim
+            .truth
+            .segments
+            .iter()
+            .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 4)
+            .cloned()
+            .expect("the f-f + v-f segment");
+        let mut cfg = NmskfConfig::new(va_noise());
+        cfg.friction = 0.18;
+        cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
+        cfg.track_pose_information = true;
+        let mut f = Nmskf::new(cfg).expect("filter");
+        let face = |id: &str| sim.truth.faces.iter().find(|x| x.id == id).unwrap();
+        let vertex = |id: &str| {
+            nalgebra::Vector3::from(
+                sim.truth
+                    .vertices
+                    .iter()
+                    .find(|v| v.id == id)
+                    .unwrap()
+                    .position,
+            )
+        };
+        let floor = face(&seg.contacts[0].face);
+        let wall = face(&seg.contacts[3].face);
+        for c in &seg.contacts[..3] {
+            assert_eq!(c.face, floor.id);
+            let p = vertex(&c.vertex);
+            let x = DVector::from_row_slice(&[
+                p[0],
+                p[1],
+                p[2],
+                floor.normal[0],
+                floor.normal[1],
+                floor.normal[2],
+                floor.offset,
+            ]);
+            f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+        }
+        f.tie_faces(0, 1, 1e-4, 1e-4).expect("tie");
+        f.tie_faces(0, 2, 1e-4, 1e-4).expect("tie");
+        let up = nalgebra::Vector3::from(floor.normal);
+        let nw = nalgebra::Vector3::from(wall.normal);
+        let axis = nalgebra::Unit::new_normalize(up.cross(&nw));
+        let n0 = nalgebra::Rotation3::from_axis_angle(&axis, 20f64.to_radians()) * nw;
+        let first = &sim.samples[seg.start];
+        let p4 = vertex(&seg.contacts[3].vertex);
+        let d0 = n0.dot(&first.pose.transform(&p4));
+        let x = DVector::from_row_slice(&[p4[0], p4[1], p4[2], n0[0], n0[1], n0[2], d0]);
+        f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+        for smp in &sim.samples[seg.start..=seg.end] {
+            f.update(smp).expect("update");
+        }
+        let post = f.posterior();
+        let kinds = [EcKind::VertexFace; 4];
+        let (lift, norm) = (CfLift::new(&kinds), Normalisation::new(&kinds));
+        let ties = Tied(
+            [1usize, 2]
+                .iter()
+                .flat_map(|&j| (3..7).map(move |r| (7 * j + r, r)))
+                .collect(),
+        );
+        let pcfg = ProjectionConfig::default();
+        let est = Information::from_posterior(&post)
+            .expect("information")
+            .discount_wrench(&post, 0.3)
+            .expect("ρ = 0.3");
+        let proj = project(&est, &lift, &norm, &[&ties], &post.lin, &pcfg).expect("projection");
+        let n = nalgebra::Vector3::new(proj.x[24], proj.x[25], proj.x[26]).normalize();
+        let err = n.dot(&nw).clamp(-1.0, 1.0).acos();
+        // The standard deviation of the wall's normal along the rotation about the line.
+        let u = axis.cross(&n).normalize();
+        let sd = |info: &Information| {
+            let c = laplace_covariance(info, &lift, &norm, &[&ties], &proj.x, &pcfg)
+                .expect("covariance");
+            let mut v = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    v += u[i] * c[(24 + i, 24 + j)] * u[j];
+                }
+            }
+            v.sqrt()
+        };
+        let reported = sd(&Information::reported(&post, 0.0).expect("reported"));
+        let plain = sd(&Information::from_posterior(&post)
+            .expect("information")
+            .discount_wrench(&post, 0.0)
+            .expect("ρ = 0"));
+        assert!(
+            err > 0.2,
+            "seed {seed}: the data returned the tilt to {err:.3} rad of the truth"
+        );
+        assert!(
+            reported > 0.5 && err < 2.0 * reported,
+            "seed {seed}: reported σ {reported:.3} rad for an error of {err:.3} rad"
+        );
+        assert!(
+            plain < 0.2 && err > 2.0 * plain,
+            "seed {seed}: plain pose information σ {plain:.3} rad, error {err:.3} rad"
+        );
         checked += 1;
     }
     assert_eq!(checked, 3);
