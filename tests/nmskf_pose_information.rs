@@ -14,7 +14,7 @@ use polyfeat::filter::iekf::{
     ProjectionConfig,
 };
 use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
-use polyfeat::filter::{NoiseModel, PriorConfig};
+use polyfeat::filter::{Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::EcKind;
 use polyfeat::sim::{scenario, simulate, SegmentKind, Simulation, TruthSegment};
 
@@ -280,27 +280,6 @@ fn reported_covariance_follows_its_own_information() {
     assert_eq!(checked, 3);
 }
 
-/// `x[a] = x[b]` for each pair (the floor ECs' faces tied to the first one's).
-struct Tied(Vec<(usize, usize)>);
-
-impl polyfeat::filter::Constraints for Tied {
-    fn len(&self) -> usize {
-        self.0.len()
-    }
-    fn eval(&self, x: &[f64], res: &mut [f64], jac: &mut [f64]) {
-        jac.iter_mut().for_each(|v| *v = 0.0);
-        let n = x.len();
-        for (r, &(a, b)) in self.0.iter().enumerate() {
-            res[r] = x[a] - x[b];
-            jac[r * n + a] = 1.0;
-            jac[r * n + b] = -1.0;
-        }
-    }
-    fn add_curvature(&self, _x: &[f64], _l: &[f64], _h: &mut DMatrix<f64>) -> bool {
-        true
-    }
-}
-
 /// The wall's tilt in CF4 of `cube_in_corner` (the cube flat on the floor, one vertex
 /// on the wall): every point of the cube moves horizontally, so the plane of the wall
 /// is known only up to a rotation about the horizontal line its contact slides on,
@@ -375,7 +354,8 @@ fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
         let post = f.posterior();
         let kinds = [EcKind::VertexFace; 4];
         let (lift, norm) = (CfLift::new(&kinds), Normalisation::new(&kinds));
-        let ties = Tied(
+        // The floor ECs' faces are the first one's.
+        let ties = Equalities(
             [1usize, 2]
                 .iter()
                 .flat_map(|&j| (3..7).map(move |r| (7 * j + r, r)))
