@@ -323,25 +323,51 @@ fn run_and_check(scenario: &str, seed: &str) {
         .expect("model.json follows the schema");
     check_model(&m, n);
 
-    // The summary names every segment with its range, hypothesis and parameter count.
+    // The summary covers every segment: a row whose range contains it names its
+    // formation, parameter count and hypothesis (a CF's row spans the transients
+    // detected inside it, and counts them), and the rows tile the samples in order.
     assert!(out
         .stdout
         .contains(&format!("{n} samples, library `polyhedral`")));
+    let rows: Vec<(usize, usize, &str)> = out
+        .stdout
+        .lines()
+        .filter_map(|l| {
+            let first = l.split_whitespace().next()?;
+            let (a, b) = first.split_once('-')?;
+            Some((a.parse().ok()?, b.parse().ok()?, l))
+        })
+        .collect();
+    assert!(rows.len() <= m.segments.len());
+    assert_eq!(rows.first().map(|r| r.0), Some(0));
+    assert_eq!(rows.last().map(|r| r.1), Some(n - 1));
+    for w in rows.windows(2) {
+        assert_eq!(w[1].0, w[0].1 + 1, "rows {:?} and {:?}", w[0].2, w[1].2);
+    }
+    let mut merged = 0;
     for s in &m.segments {
-        let line = out
-            .stdout
-            .lines()
-            .find(|l| {
-                l.trim_start()
-                    .starts_with(&format!("{}-{} ", s.start, s.end))
-            })
-            .unwrap_or_else(|| panic!("summary line for {}-{}", s.start, s.end));
+        let &(a, b, line) = rows
+            .iter()
+            .find(|r| r.0 <= s.start && s.end <= r.1)
+            .unwrap_or_else(|| panic!("summary row for {}-{}", s.start, s.end));
+        if s.kind == Kind::Transient {
+            merged += usize::from((a, b) != (s.start, s.end));
+            continue;
+        }
         assert!(line.contains(&s.formation));
         assert!(line.contains(&format!(" {} ", s.parameters)));
         if !s.hypothesis.is_empty() {
             assert!(line.contains(&s.hypothesis));
         }
     }
+    // The transients counted in the rows are the ones merged into them.
+    let counted: usize = rows
+        .iter()
+        .filter(|r| r.2.contains(" contact "))
+        // Columns: samples, kind, formation, params, then the count when there is one.
+        .filter_map(|r| r.2.split_whitespace().nth(4)?.parse::<usize>().ok())
+        .sum();
+    assert_eq!(counted, merged);
     for f in &m.environment_faces {
         assert!(out.stdout.contains(&format!("{} ", f.id)));
     }

@@ -6,7 +6,7 @@
 use super::{EXIT_ENGINE, EXIT_UNREADABLE};
 use crate::compile::{self, CompiledLibrary, LoadFailure};
 use crate::diag::{Diagnostic, SourceFile};
-use crate::engine::report::{ModelReport, RunOutput, SegmentKind};
+use crate::engine::report::{ModelReport, RunOutput, SegmentKind, SegmentReport};
 use crate::engine::{self, EngineConfig, EngineError};
 use crate::geometry::Sample;
 use crate::io::{self, IoError, IoWarning};
@@ -263,13 +263,52 @@ fn two_sigma(cov: &[Vec<f64>], i: usize) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// The segment table: CF sequence with sample ranges, selected hypothesis and
-/// parameter count (columns sized to their content).
+/// The segment table: the CF sequence with sample ranges, selected hypothesis and
+/// parameter count (columns sized to their content). Transients (eq. 24 fires after
+/// a contact change, and inside a CF at an onset or reversal of sliding friction) do
+/// not split a row: a row spans the segments of one CF with one hypothesis and counts
+/// the transients between them; one between two different rows has its own. The
+/// model file lists every segment.
 pub fn segment_table(model: &ModelReport) -> String {
-    let rows: Vec<[String; 6]> = model
-        .segments
+    // (first segment, last segment, transients inside) per row.
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    let same = |a: &SegmentReport, b: &SegmentReport| {
+        a.kind == b.kind
+            && a.formation == b.formation
+            && a.hypothesis == b.hypothesis
+            && a.parameters == b.parameters
+            && a.contacts == b.contacts
+    };
+    let segs = &model.segments;
+    let mut i = 0;
+    while i < segs.len() {
+        if segs[i].kind == SegmentKind::Transient {
+            runs.push((i, i, 0));
+            i += 1;
+            continue;
+        }
+        let (first, mut last, mut inside) = (i, i, 0);
+        let mut j = i + 1;
+        loop {
+            let mut k = j;
+            while k < segs.len() && segs[k].kind == SegmentKind::Transient {
+                k += 1;
+            }
+            if k > j && k < segs.len() && same(&segs[first], &segs[k]) {
+                inside += k - j;
+                last = k;
+                j = k + 1;
+            } else {
+                break;
+            }
+        }
+        runs.push((first, last, inside));
+        i = last + 1;
+    }
+    let rows: Vec<[String; 7]> = runs
         .iter()
-        .map(|seg| {
+        .map(|&(a, b, inside)| {
+            let seg = &segs[a];
             let kind = match seg.kind {
                 SegmentKind::Free => "free",
                 SegmentKind::Contact => "contact",
@@ -286,10 +325,15 @@ pub fn segment_table(model: &ModelReport) -> String {
                 seg.hypothesis.clone()
             };
             [
-                format!("{}-{}", seg.start, seg.end),
+                format!("{}-{}", seg.start, segs[b].end),
                 kind.to_string(),
                 seg.formation.clone(),
                 seg.parameters.to_string(),
+                if inside > 0 {
+                    inside.to_string()
+                } else {
+                    String::new()
+                },
                 contacts.join(" "),
                 hyp,
             ]
@@ -300,6 +344,7 @@ pub fn segment_table(model: &ModelReport) -> String {
         "kind",
         "formation",
         "params",
+        "transients",
         "contacts",
         "hypothesis",
     ];
@@ -310,26 +355,28 @@ pub fn segment_table(model: &ModelReport) -> String {
         }
     }
     let mut s = String::new();
-    let line = |s: &mut String, r: [&str; 6]| {
+    let line = |s: &mut String, r: [&str; 7]| {
         let _ = writeln!(
             s,
-            "  {:>w0$}  {:<w1$}  {:<w2$}  {:>w3$}  {:<w4$}  {}",
+            "  {:>w0$}  {:<w1$}  {:<w2$}  {:>w3$}  {:>w4$}  {:<w5$}  {}",
             r[0],
             r[1],
             r[2],
             r[3],
             r[4],
             r[5],
+            r[6],
             w0 = w[0],
             w1 = w[1],
             w2 = w[2],
             w3 = w[3],
-            w4 = w[4]
+            w4 = w[4],
+            w5 = w[5]
         );
     };
     line(&mut s, head);
     for r in &rows {
-        line(&mut s, [&r[0], &r[1], &r[2], &r[3], &r[4], &r[5]]);
+        line(&mut s, [&r[0], &r[1], &r[2], &r[3], &r[4], &r[5], &r[6]]);
     }
     s
 }
