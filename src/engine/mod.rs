@@ -338,24 +338,45 @@ enum Label {
 /// How much the last EC of a CF adds to the wrench space of the others: the norm of
 /// its wrench base column, whitened by the wrench noise, outside the span of theirs,
 /// relative to its norm (0: a wrench the other contacts already explain, such as a
-/// fourth point of a face on a face; 1: orthogonal to them).
+/// fourth point of a face on a face; 1: orthogonal to them), at the linearisation
+/// points.
 fn new_wrench_direction(nmskf: &Nmskf, pose: &crate::geometry::Pose, noise: &NoiseModel) -> f64 {
     let blocks = nmskf.blocks();
-    let Some((new, old)) = blocks.split_last() else {
+    let kinds: Vec<EcKind> = blocks.iter().map(|b| b.kind).collect();
+    let x: Vec<f64> = blocks.iter().flat_map(|b| b.lin.iter().copied()).collect();
+    wrench_novelty(&kinds, &x, pose, noise)
+}
+
+/// [`new_wrench_direction`] for ECs of these kinds with parameters `x` (the blocks
+/// side by side, as a projection's estimate).
+fn wrench_novelty(
+    kinds: &[EcKind],
+    x: &[f64],
+    pose: &crate::geometry::Pose,
+    noise: &NoiseModel,
+) -> f64 {
+    let w = nalgebra::Vector6::from_fn(|i, _| 1.0 / noise.wrench[(i, i)].sqrt().max(1e-300));
+    let mut cols = Vec::with_capacity(kinds.len());
+    let mut o = 0;
+    for k in kinds {
+        let m = k.model();
+        let n = m.n_params();
+        let Some(xb) = x.get(o..o + n) else {
+            return 1.0;
+        };
+        cols.push(m.wrench_base(xb, pose).component_mul(&w));
+        o += n;
+    }
+    let Some((mut r, old)) = cols.split_last().map(|(r, o)| (*r, o)) else {
         return 1.0;
     };
-    let w = nalgebra::Vector6::from_fn(|i, _| 1.0 / noise.wrench[(i, i)].sqrt().max(1e-300));
-    let col = |b: &crate::filter::nmskf::Block| {
-        b.kind.model().wrench_base(&b.lin, pose).component_mul(&w)
-    };
-    let mut r = col(new);
     let norm = r.norm();
     if norm <= 0.0 || !norm.is_finite() {
         return 0.0;
     }
     let mut basis: Vec<nalgebra::Vector6<f64>> = Vec::new();
-    for b in old {
-        let mut v = col(b);
+    for c in old {
+        let mut v = *c;
         for _ in 0..2 {
             for e in &basis {
                 v -= e * e.dot(&v);
@@ -371,6 +392,50 @@ fn new_wrench_direction(nmskf: &Nmskf, pose: &crate::geometry::Pose, noise: &Noi
         }
     }
     r.norm() / norm
+}
+
+/// Whether the last EC of a CF, a v-f contact, adds no wrench direction wherever on its
+/// face its vertex lies: its [`wrench_novelty`] is below `threshold` at the estimate
+/// and at two points a length `l` away from it in the face. Three contacts on a face
+/// carry every normal force on it; two carry those on their line only, so a new point
+/// near that line (an early, poorly placed estimate) still counts as new.
+fn face_carried(
+    kinds: &[EcKind],
+    x: &[f64],
+    pose: &crate::geometry::Pose,
+    noise: &NoiseModel,
+    threshold: f64,
+    l: f64,
+) -> bool {
+    let Some(&EcKind::VertexFace) = kinds.last() else {
+        return false;
+    };
+    let o = x.len().saturating_sub(7);
+    let Some(last) = x.get(o..) else {
+        return false;
+    };
+    // The face's normal in {g} and two directions in the face.
+    let n = pose.r.transpose() * nalgebra::Vector3::new(last[3], last[4], last[5]);
+    if n.norm() < 1e-12 {
+        return false;
+    }
+    let n = n.normalize();
+    let a = if n.x.abs() < 0.9 {
+        nalgebra::Vector3::x()
+    } else {
+        nalgebra::Vector3::y()
+    };
+    let e1 = n.cross(&a).normalize();
+    let e2 = n.cross(&e1);
+    let mut y = x.to_vec();
+    [nalgebra::Vector3::zeros(), e1 * l, e2 * l]
+        .iter()
+        .all(|dp| {
+            for c in 0..3 {
+                y[o + c] = last[c] + dp[c];
+            }
+            wrench_novelty(kinds, &y, pose, noise) < threshold
+        })
 }
 
 /// A fingerprint of the IEKF prior (mean and covariance, bit for bit): a cached prior
@@ -864,6 +929,11 @@ impl<'a> Engine<'a> {
         cf.skipped = skipped;
         let results = self.evaluate_all(cf, &post, &info, &jobs);
         let kinds = kinds_of(self.lib, t);
+        let gained = cf
+            .origin
+            .is_some_and(|tid| self.lib.transitions[tid].transition.kind == TransitionKind::Gain);
+        let pose = cf.nmskf.last_pose().copied();
+        let noise = self.cfg.filter_noise();
         for (((key, _), (pi, ri)), res) in jobs.into_iter().zip(meta).zip(results) {
             let Ok(p) = res else {
                 continue;
@@ -875,7 +945,21 @@ impl<'a> Engine<'a> {
             evidence.insert(key.clone(), p.log_evidence);
             let supported =
                 vertices_within_prior(&kinds, &p.x, &info, self.cfg.vertex_prior_support);
-            if supported && best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+            // In a CF entered by a gain, a model that puts the gained EC on a face where
+            // the others already carry every normal force (a fourth point of a face on a
+            // face: a floor contact under f-f) is the previous CF, not a new one.
+            let novel = !gained
+                || pose.as_ref().is_none_or(|ps| {
+                    !face_carried(
+                        &kinds,
+                        p.x.as_slice(),
+                        ps,
+                        &noise,
+                        self.cfg.min_gain_novelty,
+                        self.cfg.prior.length_scale,
+                    )
+                });
+            if supported && novel && best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
                     red.map(|(s, i)| (s.clone(), i.name.clone())),
@@ -1988,6 +2072,60 @@ fn new_contact_prior(
 mod tests {
     use super::*;
     use crate::geometry::Pose;
+
+    /// A fourth vertex of a face on a face adds no wrench direction wherever it lies
+    /// in the face: three non-collinear contacts carry every normal force on it
+    /// (closed form: a vertical force at any point of the floor is a combination of
+    /// vertical forces at three non-collinear points). A third vertex next to the line
+    /// of two, or a contact on another face, does add one.
+    #[test]
+    fn a_fourth_point_of_a_face_on_a_face_is_carried_by_the_other_three() {
+        let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
+        let l = PriorConfig::default().length_scale;
+        let floor = [0.0, 0.0, 1.0, 0.68];
+        let wall = [-1.0, 0.0, 0.0, -1.0];
+        let ec = |p: [f64; 3], f: [f64; 4]| [p[0], p[1], p[2], f[0], f[1], f[2], f[3]];
+        let pose = Pose {
+            r: crate::geometry::exp_so3(&nalgebra::Vector3::new(0.05, -0.03, 0.4)),
+            t: nalgebra::Vector3::new(0.7, 0.1, 0.99),
+        };
+        let carried = |ecs: &[[f64; 7]]| {
+            let kinds = vec![EcKind::VertexFace; ecs.len()];
+            let x: Vec<f64> = ecs.iter().flatten().copied().collect();
+            face_carried(&kinds, &x, &pose, &noise, 0.05, l)
+        };
+        let (a, b, c) = (
+            [0.125, 0.125, 0.3],
+            [-0.125, 0.125, 0.3],
+            [-0.125, -0.125, 0.3],
+        );
+        let mut checked = 0;
+        for p in [
+            [0.125, -0.125, 0.3],
+            [0.0, 0.0, 0.3],
+            [-0.12, 0.12, 0.3],
+            [0.4, -0.3, 0.3],
+        ] {
+            assert!(
+                carried(&[ec(a, floor), ec(b, floor), ec(c, floor), ec(p, floor)]),
+                "{p:?}"
+            );
+            assert!(
+                !carried(&[ec(a, floor), ec(b, floor), ec(c, floor), ec(p, wall)]),
+                "{p:?}"
+            );
+            checked += 2;
+        }
+        // Two on the floor: a third point next to their line (1 mm) is not carried.
+        for p in [[0.0, 0.124, 0.3], [0.0, -0.125, 0.3], [0.125, 0.125, 0.3]] {
+            assert!(
+                !carried(&[ec(a, floor), ec(b, floor), ec(p, floor)]),
+                "{p:?}"
+            );
+            checked += 1;
+        }
+        assert_eq!(checked, 11);
+    }
 
     /// A CF of v-f contacts `(vertex, face normal, offset)` at their true geometry.
     fn cf(contacts: &[([f64; 3], [f64; 3], f64)]) -> Nmskf {

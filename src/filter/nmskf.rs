@@ -532,6 +532,11 @@ impl Nmskf {
         &self.cfg
     }
 
+    /// The last measured pose the filter saw (none before the first update).
+    pub fn last_pose(&self) -> Option<&Pose> {
+        self.history.back().map(|(_, p)| p)
+    }
+
     /// The blocks (one per EC).
     pub fn blocks(&self) -> &[Block] {
         &self.blocks
