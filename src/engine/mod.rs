@@ -20,7 +20,10 @@
 //!    the same way, on top of the hypotheses already selected, and re-compared while
 //!    the CF lasts (after `reevaluate_every` samples, or once the CF's age has doubled
 //!    since the last comparison: ≈ 100, 200, 400, 800 … samples in); when another one
-//!    becomes more plausible the engine switches and records the switch.
+//!    becomes more plausible the engine switches and records the switch. In a CF
+//!    entered by a gain, a model that puts the gained EC on a face whose other
+//!    contacts carry every normal force on it is not selected: it is the previous CF
+//!    (the same rule as in step 3, on the reduced model's estimate).
 //!
 //! The engine never prints; [`run`] returns a [`report::RunOutput`].
 
