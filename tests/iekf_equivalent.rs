@@ -7,10 +7,14 @@
 //!
 //! The lifted posterior is built from noisy three-v-f data whose vertex heights
 //! disagree with the constraint by centimetres, so that the multipliers are large, and
-//! the two projections start from different points.
+//! the two projections start from different points. The engine projects such models
+//! once (`same_manifold`), which the test checks against a reduction that differs.
 
 use nalgebra::{DMatrix, DVector};
-use polyfeat::filter::iekf::{project, CfLift, Information, Lift, Normalisation, ProjectionConfig};
+use polyfeat::filter::iekf::{
+    onto_constraints, project, same_manifold, CfLift, Information, Lift, Normalisation,
+    ProjectionConfig,
+};
 use polyfeat::filter::nmskf::{default_prior_cov, LiftedPosterior};
 use polyfeat::filter::{Constraints, Equalities, PriorConfig};
 use polyfeat::model::EcKind;
@@ -93,6 +97,27 @@ fn equivalent_reductions_have_equal_evidence() {
         );
         let dx = (&pa.x - &pb.x).amax();
         assert!(dx < 1e-6, "equivalent models: estimates differ by {dx}");
+        // `same_manifold`, which the engine uses to project such models once, says so
+        // from a point of a's manifold; it tells apart a reduction that is not the
+        // same (v3 at the height of v1's x coordinate), whose evidence differs.
+        let c = Equalities(faces.iter().copied().chain([(9, 2), (16, 0)]).collect());
+        let on_a = onto_constraints(&norm, &[&a], &x, cfg.rank_tol);
+        assert!(same_manifold(&norm, &[&a], &[&b], &on_a, cfg.rank_tol));
+        assert!(same_manifold(
+            &norm,
+            &[&b],
+            &[&a],
+            &onto_constraints(&norm, &[&b], &x, cfg.rank_tol),
+            cfg.rank_tol
+        ));
+        assert!(!same_manifold(&norm, &[&a], &[&c], &on_a, cfg.rank_tol));
+        let pc_ = project(&info, &lift, &norm, &[&c], &x, &cfg).expect("projection c");
+        assert!(
+            (pc_.log_evidence - pa.log_evidence).abs() > 1.0,
+            "a different model: log evidence {} vs {}",
+            pc_.log_evidence,
+            pa.log_evidence
+        );
         cases += 1;
     }
     assert_eq!(cases, 20);

@@ -34,8 +34,8 @@ use crate::compile::{CompiledHypothesis, CompiledLibrary};
 use crate::compile::{Context, ExistingFeature, Instance, Place, RoleBinding};
 use crate::filter::consistency::{Snis, TransientDetector};
 use crate::filter::iekf::{
-    laplace_covariance, project, project_with_prior, unlift, CfLift, Information, Normalisation,
-    Projection, ProjectionConfig,
+    laplace_covariance, onto_constraints, project, project_with_prior, same_manifold, unlift,
+    CfLift, Information, Normalisation, Projection, ProjectionConfig,
 };
 use crate::filter::nmskf::{
     default_prior_cov, relinearise_due, LiftedPosterior, Nmskf, NmskfConfig,
@@ -753,6 +753,56 @@ impl<'a> Engine<'a> {
         }
     }
 
+    /// [`Engine::evaluate_all`], projecting once per distinct manifold: reductions on
+    /// one primitive model that constrain the same manifold (a vertex in the plane
+    /// through v1, v2 or v3 perpendicular to ez, once the three lie in that plane) get
+    /// the first one's projection ([`same_manifold`], tested on a point of the first's
+    /// manifold near the start). `meta` holds each job's primitive index.
+    fn evaluate_distinct(
+        &self,
+        cf: &Cf,
+        post: &LiftedPosterior,
+        info: &Information,
+        jobs: &[(Option<String>, Vec<&Instance>)],
+        meta: &[(usize, Option<usize>)],
+    ) -> Vec<Result<Projection, FilterError>> {
+        use rayon::prelude::*;
+        let kinds = kinds_of(self.lib, cf.template);
+        let norm = Normalisation::new(&kinds);
+        let x0 = match &cf.last {
+            Some(p) if p.x.len() == post.lin.len() => p.x.clone(),
+            _ => post.lin.clone(),
+        };
+        let tol = self.cfg.projection.rank_tol;
+        let sets = |j: usize| -> Vec<&dyn Constraints> {
+            jobs[j].1.iter().map(|c| *c as &dyn Constraints).collect()
+        };
+        let points: Vec<DVector<f64>> = (0..jobs.len())
+            .into_par_iter()
+            .map(|j| onto_constraints(&norm, &sets(j), &x0, tol))
+            .collect();
+        // Each job's representative: the first earlier job on the same primitive and
+        // manifold, else itself.
+        let mut rep: Vec<usize> = Vec::with_capacity(jobs.len());
+        for j in 0..jobs.len() {
+            let r = (0..j)
+                .filter(|&i| rep[i] == i && meta[i].0 == meta[j].0)
+                .find(|&i| same_manifold(&norm, &sets(i), &sets(j), &points[i], tol));
+            rep.push(r.unwrap_or(j));
+        }
+        let distinct: Vec<usize> = (0..jobs.len()).filter(|&j| rep[j] == j).collect();
+        let results: Vec<Result<Projection, FilterError>> = distinct
+            .par_iter()
+            .map(|&j| self.evaluate(cf, post, info, &jobs[j].1, jobs[j].0.as_deref()))
+            .collect();
+        (0..jobs.len())
+            .map(|j| {
+                let k = distinct.binary_search(&rep[j]).unwrap_or(0);
+                results[k].clone()
+            })
+            .collect()
+    }
+
     /// [`Engine::evaluate`] of each (start key, constraint set), in parallel; the
     /// results in the order of `jobs`.
     fn evaluate_all(
@@ -930,7 +980,7 @@ impl<'a> Engine<'a> {
             }
         }
         cf.skipped = skipped;
-        let results = self.evaluate_all(cf, &post, &info, &jobs);
+        let results = self.evaluate_distinct(cf, &post, &info, &jobs, &meta);
         let kinds = kinds_of(self.lib, t);
         let gained = cf
             .origin

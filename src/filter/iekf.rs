@@ -647,6 +647,52 @@ pub fn constraint_rank(sets: &[&dyn Constraints], x: &DVector<f64>, tol: f64) ->
     row_basis(&c, tol).0.len()
 }
 
+/// A point of the manifold `normalisation ∧ sets` near `x` (minimum-norm Newton steps
+/// from `x`), for [`same_manifold`].
+pub fn onto_constraints(
+    normalisation: &dyn Constraints,
+    sets: &[&dyn Constraints],
+    x: &DVector<f64>,
+    rank_tol: f64,
+) -> DVector<f64> {
+    let mut st = Stacked::with_normalisation(normalisation, sets, x.len());
+    onto_manifold(&mut st, x.clone(), None, 30, 1e-12, rank_tol)
+}
+
+/// Whether the constraint sets `a` and `b` (each with the normalisation) describe the
+/// same manifold near `x_a`, a point of `a`'s ([`onto_constraints`]): `x_a` satisfies
+/// `b` as well, and `a`, `b` and both together have Jacobians of one rank there (the
+/// same tangent space). Exact for constraints linear in the parameters (a vertex in a
+/// plane through one of several vertices the base already puts in that plane); for
+/// others a local statement. A projection onto either then gives the same estimate
+/// and evidence.
+pub fn same_manifold(
+    normalisation: &dyn Constraints,
+    a: &[&dyn Constraints],
+    b: &[&dyn Constraints],
+    x_a: &DVector<f64>,
+    rank_tol: f64,
+) -> bool {
+    let n = x_a.len();
+    let mut sa = Stacked::with_normalisation(normalisation, a, n);
+    let (ca, ja) = sa.eval(x_a.as_slice());
+    let mut sb = Stacked::with_normalisation(normalisation, b, n);
+    let (cb, jb) = sb.eval(x_a.as_slice());
+    let tol = 1e-9;
+    if ca.amax() > tol || cb.amax() > tol {
+        return false;
+    }
+    let ra = row_basis(&ja, rank_tol).0.len();
+    let rb = row_basis(&jb, rank_tol).0.len();
+    if ra != rb {
+        return false;
+    }
+    let mut both = DMatrix::zeros(ja.nrows() + jb.nrows(), n);
+    both.rows_mut(0, ja.nrows()).copy_from(&ja);
+    both.rows_mut(ja.nrows(), jb.nrows()).copy_from(&jb);
+    row_basis(&both, rank_tol).0.len() == ra
+}
+
 /// A constrained minimum: point, tangent basis, Gauss–Newton Hessian, objective,
 /// iterations, convergence.
 struct Minimum {
