@@ -10,6 +10,13 @@
 //! pose equation `n · (R p + t) = d`. Several starts (the existing faces' normals, the
 //! residual force direction; the existing vertices, the residual line of action) are
 //! tried and the fit with the smallest whitened residual and positive `φ_new` wins.
+//!
+//! The normal is taken from the part of the new contact's force that the old contacts
+//! could not carry ([`carried_removed`]): three contacts on a face carry every force
+//! along its normal at any point, so the new contact's share of such a force is not
+//! observed, and left in, it only tilts the new face (the cube's wall in CF4, whose
+//! tilt nothing else observes, started tens of degrees off and stayed there; over 40
+//! cube seeds the spurious CF changes went 24 → 4 without it).
 
 use crate::geometry::Sample;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
@@ -67,6 +74,50 @@ fn solve_phi(g: &DMatrix<f64>, w: &Vector6<f64>, wh: &Vector6<f64>) -> DVector<f
             out[i] = sol[c];
         }
         break;
+    }
+    out
+}
+
+/// `f` without its components that the old contacts carry as well: the force
+/// directions `u` at `p` whose wrench `[u; p × u]` lies in the span of the old
+/// contacts' columns (three contacts on a face carry every force along its normal,
+/// at any point). The new contact's share of such a force is not observable, and
+/// would only tilt its face; in any other direction `f` is unchanged.
+fn carried_removed(old: &DMatrix<f64>, p: &Vector3<f64>, f: &Vector3<f64>) -> Vector3<f64> {
+    if old.ncols() == 0 {
+        return *f;
+    }
+    // An orthonormal basis of the old columns' span.
+    let svd = old.clone().svd(true, false);
+    let Some(u) = svd.u else {
+        return *f;
+    };
+    let top = svd.singular_values.max();
+    let mut m = nalgebra::Matrix6x3::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&Matrix3::identity());
+    m.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&crate::geometry::skew(p));
+    // B = (I − Q Qᵀ) M: the part of a force's wrench outside the old span.
+    let mut b = DMatrix::from_iterator(6, 3, m.iter().copied());
+    for (j, sv) in svd.singular_values.iter().enumerate() {
+        if *sv > 1e-9 * top {
+            let q = u.column(j).into_owned();
+            let proj = q.transpose() * &b;
+            b -= &q * proj;
+        }
+    }
+    let bs = b.svd(false, true);
+    let Some(vt) = bs.v_t else {
+        return *f;
+    };
+    let scale = m.norm().max(1e-300);
+    let mut out = *f;
+    for (i, sv) in bs.singular_values.iter().enumerate() {
+        if *sv < 1e-6 * scale {
+            let v = Vector3::new(vt[(i, 0)], vt[(i, 1)], vt[(i, 2)]);
+            out -= v * v.dot(&out);
+        }
     }
     out
 }
@@ -132,7 +183,7 @@ pub fn fit_vertex_face(
                     for i in 0..k {
                         r -= fs.old.column(i) * phi[i];
                     }
-                    let f = Vector3::new(r[0], r[1], r[2]);
+                    let f = carried_removed(&fs.old, &p, &Vector3::new(r[0], r[1], r[2]));
                     nsum += fs.sample.pose.r * f * phi[k].signum();
                 }
                 if nsum.norm() > 1e-9 {
@@ -178,4 +229,51 @@ pub fn fit_vertex_face(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Closed form: vertical forces at three non-collinear points span every vertical
+    /// force at any point, so a new force loses its vertical component and keeps the
+    /// rest; one contact carries only the forces along its own line of action, so
+    /// another point's force is unchanged unless the point lies on that line.
+    #[test]
+    fn forces_the_old_contacts_carry_are_removed() {
+        let col = |c: [f64; 3], n: [f64; 3]| {
+            let (c, n) = (Vector3::from(c), Vector3::from(n));
+            let m = c.cross(&n);
+            DVector::from_row_slice(&[n[0], n[1], n[2], m[0], m[1], m[2]])
+        };
+        let z = [0.0, 0.0, 1.0];
+        let three = DMatrix::from_columns(&[
+            col([0.1, 0.1, 0.3], z),
+            col([-0.1, 0.1, 0.3], z),
+            col([-0.1, -0.1, 0.3], z),
+        ]);
+        let one = DMatrix::from_columns(&[col([0.1, 0.1, 0.3], z)]);
+        let mut checked = 0;
+        for (p, f) in [
+            ([0.1, 0.1, 0.05], [-20.0, 3.0, 15.0]),
+            ([0.3, -0.2, 0.3], [1.0, 2.0, -40.0]),
+            ([-0.05, 0.2, 0.1], [0.0, 0.0, 7.0]),
+        ] {
+            let (p, f) = (Vector3::from(p), Vector3::from(f));
+            let out = carried_removed(&three, &p, &f);
+            assert!((out - Vector3::new(f.x, f.y, 0.0)).norm() < 1e-9, "{out:?}");
+            // The first point lies on the one contact's vertical line of action: its
+            // vertical force is carried there too.
+            let on_line = (p.x - 0.1).abs() < 1e-12 && (p.y - 0.1).abs() < 1e-12;
+            let expected = if on_line {
+                Vector3::new(f.x, f.y, 0.0)
+            } else {
+                f
+            };
+            let same = carried_removed(&one, &p, &f);
+            assert!((same - expected).norm() < 1e-9, "{same:?}");
+            checked += 2;
+        }
+        assert_eq!(checked, 6);
+    }
 }
