@@ -74,6 +74,17 @@ impl Pose {
     }
 }
 
+/// A unit vector perpendicular to the unit vector `n` (the component of `e_x`, or of
+/// `e_y` when `n` is close to `e_x`, orthogonal to `n`).
+pub fn any_perp(n: &Vector3<f64>) -> Vector3<f64> {
+    let a = if n[0].abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    (a - n * n.dot(&a)).normalize()
+}
+
 /// The skew-symmetric matrix `[v]×` with `[v]× u = v × u`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v[2], v[1], v[2], 0.0, -v[0], -v[1], v[0], 0.0)

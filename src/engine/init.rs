@@ -93,13 +93,13 @@ fn carried_removed(old: &DMatrix<f64>, p: &Vector3<f64>, f: &Vector3<f64>) -> Ve
         return *f;
     };
     let top = svd.singular_values.max();
-    let mut m = nalgebra::Matrix6x3::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&Matrix3::identity());
-    m.fixed_view_mut::<3, 3>(3, 0)
+    // M = [I; [p]×] maps a force at p to its wrench; B = (I − Q Qᵀ) M is the part of
+    // that wrench outside the old span.
+    let mut b = DMatrix::zeros(6, 3);
+    b.view_mut((0, 0), (3, 3)).fill_with_identity();
+    b.view_mut((3, 0), (3, 3))
         .copy_from(&crate::geometry::skew(p));
-    // B = (I − Q Qᵀ) M: the part of a force's wrench outside the old span.
-    let mut b = DMatrix::from_iterator(6, 3, m.iter().copied());
+    let scale = b.norm().max(1e-300);
     for (j, sv) in svd.singular_values.iter().enumerate() {
         if *sv > 1e-9 * top {
             let q = u.column(j).into_owned();
@@ -111,7 +111,6 @@ fn carried_removed(old: &DMatrix<f64>, p: &Vector3<f64>, f: &Vector3<f64>) -> Ve
     let Some(vt) = bs.v_t else {
         return *f;
     };
-    let scale = m.norm().max(1e-300);
     let mut out = *f;
     for (i, sv) in bs.singular_values.iter().enumerate() {
         if *sv < 1e-6 * scale {

@@ -413,7 +413,9 @@ fn face_carried(
     let Some(&EcKind::VertexFace) = kinds.last() else {
         return false;
     };
-    let o = x.len().saturating_sub(7);
+    let o = x
+        .len()
+        .saturating_sub(EcKind::VertexFace.model().n_params());
     let Some(last) = x.get(o..) else {
         return false;
     };
@@ -423,13 +425,8 @@ fn face_carried(
         return false;
     }
     let n = n.normalize();
-    let a = if n.x.abs() < 0.9 {
-        nalgebra::Vector3::x()
-    } else {
-        nalgebra::Vector3::y()
-    };
-    let e1 = n.cross(&a).normalize();
-    let e2 = n.cross(&e1);
+    let p = crate::geometry::any_perp(&n);
+    let (e1, e2) = (n.cross(&p), -p);
     let mut y = x.to_vec();
     [nalgebra::Vector3::zeros(), e1 * l, e2 * l]
         .iter()
@@ -777,30 +774,25 @@ impl<'a> Engine<'a> {
         let sets = |j: usize| -> Vec<&dyn Constraints> {
             jobs[j].1.iter().map(|c| *c as &dyn Constraints).collect()
         };
-        let points: Vec<DVector<f64>> = (0..jobs.len())
-            .into_par_iter()
-            .map(|j| onto_constraints(&norm, &sets(j), &x0, tol))
-            .collect();
-        // Each job's representative: the first earlier job on the same primitive and
-        // manifold, else itself.
-        let mut rep: Vec<usize> = Vec::with_capacity(jobs.len());
+        // The distinct jobs (with a point of each one's manifold), and for every job
+        // the slot of the first earlier one on the same primitive and manifold, else
+        // its own.
+        let mut distinct: Vec<(usize, DVector<f64>)> = Vec::new();
+        let mut slot: Vec<usize> = Vec::with_capacity(jobs.len());
         for j in 0..jobs.len() {
-            let r = (0..j)
-                .filter(|&i| rep[i] == i && meta[i].0 == meta[j].0)
-                .find(|&i| same_manifold(&norm, &sets(i), &sets(j), &points[i], tol));
-            rep.push(r.unwrap_or(j));
+            let found = distinct.iter().position(|(i, point)| {
+                meta[*i].0 == meta[j].0 && same_manifold(&norm, &sets(*i), &sets(j), point, tol)
+            });
+            slot.push(found.unwrap_or_else(|| {
+                distinct.push((j, onto_constraints(&norm, &sets(j), &x0, tol)));
+                distinct.len() - 1
+            }));
         }
-        let distinct: Vec<usize> = (0..jobs.len()).filter(|&j| rep[j] == j).collect();
         let results: Vec<Result<Projection, FilterError>> = distinct
             .par_iter()
-            .map(|&j| self.evaluate(cf, post, info, &jobs[j].1, jobs[j].0.as_deref()))
+            .map(|(j, _)| self.evaluate(cf, post, info, &jobs[*j].1, jobs[*j].0.as_deref()))
             .collect();
-        (0..jobs.len())
-            .map(|j| {
-                let k = distinct.binary_search(&rep[j]).unwrap_or(0);
-                results[k].clone()
-            })
-            .collect()
+        slot.iter().map(|&k| results[k].clone()).collect()
     }
 
     /// [`Engine::evaluate`] of each (start key, constraint set), in parallel; the

@@ -620,7 +620,7 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Simulation, SimError> {
                         * (1.0 - smooth(tl / tr_time));
                     for &(v, f, amp, ang) in &imp.points {
                         let n = geo.faces[f].n;
-                        let e1 = any_perp(&n);
+                        let e1 = crate::geometry::any_perp(&n);
                         let e2 = n.cross(&e1);
                         let dir = n + (e1 * ang.cos() + e2 * ang.sin()) * 0.3;
                         dist_w += wrench_at(&p, &geo.vertices[v], &(dir * (amp * g)));
@@ -703,15 +703,6 @@ fn wrench_at(pose: &Pose, p_g: &Vector3<f64>, f_w: &Vector3<f64>) -> Vector6<f64
     let fg = pose.r.transpose() * f_w;
     let m = p_g.cross(&fg);
     Vector6::new(fg[0], fg[1], fg[2], m[0], m[1], m[2])
-}
-
-fn any_perp(n: &Vector3<f64>) -> Vector3<f64> {
-    let a = if n[0].abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    (a - n * n.dot(&a)).normalize()
 }
 
 fn make_impact(
