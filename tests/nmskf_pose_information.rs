@@ -310,17 +310,9 @@ fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
         cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
         cfg.track_pose_information = true;
         let mut f = Nmskf::new(cfg).expect("filter");
-        let face = |id: &str| sim.truth.faces.iter().find(|x| x.id == id).unwrap();
-        let vertex = |id: &str| {
-            nalgebra::Vector3::from(
-                sim.truth
-                    .vertices
-                    .iter()
-                    .find(|v| v.id == id)
-                    .unwrap()
-                    .position,
-            )
-        };
+        let face = |id: &str| sim.truth.face(id).expect("true face");
+        let vertex =
+            |id: &str| nalgebra::Vector3::from(sim.truth.vertex(id).expect("true vertex").position);
         let floor = face(&seg.contacts[0].face);
         let wall = face(&seg.contacts[3].face);
         for c in &seg.contacts[..3] {
