@@ -539,25 +539,63 @@ fn pinv_sym(m: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
-/// A maximal set of linearly independent rows of `c` and an orthonormal basis of
-/// their span (Gram–Schmidt in row order, orthogonalised twice; a row is dependent
-/// when less than `tol` of the largest row norm is outside the span of the rows kept
-/// before it).
+/// A maximal set of linearly independent rows of `c` (in row order) and an
+/// orthonormal basis of their span: Gram–Schmidt with pivoting, each step taking the
+/// row with the most left outside the span so far (orthogonalised twice), until what
+/// is left of every row is below `tol` of the largest row norm.
+///
+/// The pivoting makes the rank that of the singular values: in row order, an exact
+/// dependency whose rows are nearly parallel to earlier ones (two nearly axis-aligned
+/// faces set equal, each with its normalisation `1 − |n|² = 0`: the normalisation's
+/// gradient is all but the `a` equality's) left a residual of round-off over the
+/// small angle, 1e-8 for faces equal to 1e-11, and the spurious row took a true
+/// direction (the wall's tilt) out of the tangent space: its reported σ was 1e-11.
 fn row_basis(c: &DMatrix<f64>, tol: f64) -> (Vec<usize>, Vec<DVector<f64>>) {
-    let scale = (0..c.nrows())
-        .map(|i| c.row(i).norm())
-        .fold(0.0_f64, f64::max);
+    let (m, n) = c.shape();
+    // Rows as columns: what is left of each outside the span so far, and its norm
+    // (`None` once taken).
+    let mut left = c.transpose();
+    let mut norms: Vec<Option<f64>> = (0..m).map(|i| Some(left.column(i).norm())).collect();
+    let scale = norms.iter().flatten().fold(0.0_f64, |a, &b| a.max(b));
     let mut basis: Vec<DVector<f64>> = Vec::new();
     let mut keep = Vec::new();
-    for i in 0..c.nrows() {
-        let mut r = c.row(i).transpose();
-        orthogonalise(&mut r, &basis);
-        let n = r.norm();
-        if n > tol * scale && n > 0.0 {
-            basis.push(r / n);
-            keep.push(i);
+    while let Some((i, nmax)) = norms
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.map(|v| (i, v)))
+        .fold(None, |b: Option<(usize, f64)>, x| match b {
+            Some(b) if b.1 >= x.1 => Some(b),
+            _ => Some(x),
+        })
+    {
+        if !(nmax > tol * scale && nmax > 0.0) {
+            break;
         }
+        norms[i] = None;
+        let mut r = left.column(i).into_owned();
+        // Once more against the whole basis, against the drift of the updates.
+        for b in &basis {
+            let d = b.dot(&r);
+            r.axpy(-d, b, 1.0);
+        }
+        let nr = r.norm();
+        if nr.is_nan() || nr <= tol * scale {
+            continue;
+        }
+        let u = r / nr;
+        for (k, v) in norms.iter_mut().enumerate() {
+            if v.is_some() {
+                let mut col = left.column_mut(k);
+                let d = u.dot(&col);
+                col.axpy(-d, &u, 1.0);
+                *v = Some(col.norm());
+            }
+        }
+        basis.push(u);
+        keep.push(i);
     }
+    debug_assert!(basis.len() <= n.min(m));
+    keep.sort_unstable();
     (keep, basis)
 }
 
@@ -623,6 +661,9 @@ fn onto_manifold(
             Some(rows) => st.eval_rows(y.as_slice(), rows),
             None => {
                 let (cv, cm) = st.eval(y.as_slice());
+                if cv.amax() < tol {
+                    break;
+                }
                 let rows = independent_rows(&cm, rank_tol);
                 (cv.select_rows(&rows), cm.select_rows(&rows))
             }
