@@ -192,3 +192,58 @@ fn reported_covariances_cover_the_truth() {
         );
     }
 }
+
+/// An alarm raised by a wrong hypothesis, not by a change of contacts, is a false
+/// alarm with a switch (IV-C step 5), not a contact loss. On `tilted_box` seeds 6 and
+/// 24 the wall contact v4 is first taken to be the floor vertex v3 (at rest, just
+/// after the gain, the evidence cannot yet tell); when the SNIS fires later, the same
+/// CF under that model is inconsistent, and the pipeline used to declare the wall
+/// contact lost (and regain it, three spurious changes on seed 6). Re-selected on the
+/// snapshot, the same CF's models change and the window is consistent: the recognised
+/// contact sets follow the simulator's truth.
+#[test]
+fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let mut checked = 0;
+    for seed in [6, 24] {
+        let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        // The number of contacts of each recognised formation, repeats merged, against
+        // the truth's.
+        let mut got: Vec<usize> = Vec::new();
+        for s in out
+            .model
+            .segments
+            .iter()
+            .filter(|s| s.kind != SegmentKind::Transient)
+        {
+            if got.last() != Some(&s.contacts.len()) {
+                got.push(s.contacts.len());
+            }
+        }
+        let mut want: Vec<usize> = Vec::new();
+        for s in &sim.truth.segments {
+            if want.last() != Some(&s.contacts.len()) {
+                want.push(s.contacts.len());
+            }
+        }
+        assert_eq!(
+            got, want,
+            "seed {seed}: contact counts of the recognised CFs"
+        );
+        // The alarm that used to be a loss: a switch and a false alarm at one sample.
+        let switched_alarm = out.model.decisions.iter().any(|d| {
+            d.what == "false-alarm"
+                && out
+                    .model
+                    .decisions
+                    .iter()
+                    .any(|e| e.what == "switch" && e.sample == d.sample)
+        });
+        assert!(switched_alarm, "seed {seed}: no false alarm with a switch");
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}

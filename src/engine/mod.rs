@@ -13,6 +13,10 @@
 //!    and add a wrench direction the others do not span (a fourth point of a face on
 //!    a face is the same CF), and a lost one must not carry load: its wrench
 //!    coordinate in the same-CF run over the window must not be clearly positive.
+//!    Where a loss would win because the same CF is inconsistent, the same CF's models
+//!    are first re-selected on the snapshot (step 5's switch): if they change and the
+//!    window is consistent under them, the alarm was the model's, a false alarm with a
+//!    switch (a new contact first taken for an existing vertex, at rest).
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -1891,6 +1895,47 @@ fn decide(
             })
             .unwrap_or(&0)
     };
+    // A loss is picked because the same CF is inconsistent; but the CF's model may be
+    // what is wrong (IV-C step 5: an early choice that the evidence no longer
+    // prefers, e.g. a new contact at an existing vertex), not its contacts. Re-select
+    // the same CF's models on the snapshot, and where that changes them and the window
+    // is consistent under the new ones, it is a false alarm with a switch.
+    let mut pick = pick;
+    let loss_picked = cands[pick]
+        .transition
+        .is_some_and(|t| lib.transitions[t].transition.kind == TransitionKind::Loss);
+    if loss_picked && !consistent.contains(&0) && snap.decided {
+        let n_dec = eng.decisions.len();
+        eng.counters = counters.clone();
+        let mut cf = snap.clone();
+        let models = |c: &Cf| {
+            (
+                c.primitive.as_ref().map(|r| r.1.clone()),
+                c.reduction.as_ref().map(|r| r.1.clone()),
+            )
+        };
+        let mut adopted = false;
+        if eng.select_models(&mut cf, det, false).is_ok() && models(&cf) != models(snap) {
+            let mut c = Candidate {
+                transition: None,
+                rank: 0,
+                cf,
+                stat: 0.0,
+                dof: 0,
+                infos: vec![],
+                counters: counters.clone(),
+            };
+            run_buffer(&mut c);
+            if c.stat.is_finite() && p_value(c.stat, c.dof) > alpha {
+                cands[0] = c;
+                pick = 0;
+                adopted = true;
+            }
+        }
+        if !adopted {
+            eng.decisions.truncate(n_dec);
+        }
+    }
     let false_alarm = cands[0].clone();
     let mut chosen = cands.swap_remove(pick);
     eng.counters = chosen.counters.clone();
