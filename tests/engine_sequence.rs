@@ -247,3 +247,40 @@ fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
     }
     assert_eq!(checked, 2);
 }
+
+/// A lost contact shows in its own pose equation: a loss is not declared while the
+/// vertex stays on its face. On `cube_in_corner` (gains only) seeds 14 and 22 a wrong
+/// CF4 model left a contact unloaded in the decomposition, the same CF was
+/// inconsistent and a loss consistent, and the pipeline declared a loss and regained
+/// the contact a few dozen samples later; the lost EC's pose equation held throughout.
+#[test]
+fn a_contact_whose_pose_equation_holds_is_not_lost() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let mut checked = 0;
+    for seed in [14, 22] {
+        let sim = simulate(&scenario("cube_in_corner").unwrap(), seed).unwrap();
+        assert!(
+            sim.truth
+                .segments
+                .windows(2)
+                .all(|w| w[1].contacts.len() >= w[0].contacts.len()),
+            "the scenario has no loss"
+        );
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let losses: Vec<usize> = out
+            .model
+            .decisions
+            .iter()
+            .filter(|d| d.what == "transition" && d.detail.contains("contact loss"))
+            .map(|d| d.sample)
+            .collect();
+        assert!(
+            losses.is_empty(),
+            "seed {seed}: losses declared at {losses:?}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}

@@ -12,11 +12,15 @@
 //!    spurious detection is resolved as "same CF". A gained contact must carry load
 //!    and add a wrench direction the others do not span (a fourth point of a face on
 //!    a face is the same CF), and a lost one must not carry load: its wrench
-//!    coordinate in the same-CF run over the window must not be clearly positive.
-//!    Where a loss would win because the same CF is inconsistent, the same CF's models
-//!    are first re-selected on the snapshot (step 5's switch): if they change and the
-//!    window is consistent under them, the alarm was the model's, a false alarm with a
-//!    switch (a new contact first taken for an existing vertex, at rest).
+//!    coordinate in the same-CF run over the window must not be clearly positive, and
+//!    its own pose equation must show the loss (its standardised innovations over
+//!    the window inconsistent: the vertex has left the face).
+//!    Where the same CF is inconsistent and a loss would win, or nothing is
+//!    consistent, the same CF's models are first re-selected on the snapshot (step
+//!    5's switch): if they change and the window is consistent under them (or, where
+//!    nothing is, less inconsistent than the best candidate), the alarm was the
+//!    model's, a false alarm with a switch (a new contact first taken for an existing
+//!    vertex, at rest).
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -1867,6 +1871,20 @@ fn decide(
             if phi > (0.1 * mean_f).max(eng.cfg.min_contact_force) && phi > 3.0 * std {
                 c.stat = f64::INFINITY;
             }
+            // A lost contact shows in its own pose equation (its vertex leaves the
+            // face): where that equation stays consistent over the window in the
+            // same-CF run, the vertex is still on its face, and the inconsistency lies
+            // elsewhere (a wrong model, whose decomposition may leave this contact
+            // unloaded).
+            let z2: f64 = same_infos
+                .iter()
+                .filter_map(|i| i.pose_z.get(lost))
+                .map(|z| z * z)
+                .sum();
+            let nz = same_infos.iter().filter(|i| i.pose_z.len() > lost).count();
+            if nz > 0 && p_value(z2, nz) > eng.cfg.snis_alpha {
+                c.stat = f64::INFINITY;
+            }
         }
     }
     let alpha = eng.cfg.snis_alpha;
@@ -1895,16 +1913,17 @@ fn decide(
             })
             .unwrap_or(&0)
     };
-    // A loss is picked because the same CF is inconsistent; but the CF's model may be
-    // what is wrong (IV-C step 5: an early choice that the evidence no longer
-    // prefers, e.g. a new contact at an existing vertex), not its contacts. Re-select
-    // the same CF's models on the snapshot, and where that changes them and the window
-    // is consistent under the new ones, it is a false alarm with a switch.
+    // A loss is picked because the same CF is inconsistent, or nothing is consistent;
+    // but the CF's model may be what is wrong (IV-C step 5: an early choice that the
+    // evidence no longer prefers, e.g. a new contact at an existing vertex), not its
+    // contacts. Re-select the same CF's models on the snapshot, and where that changes
+    // them and the window is consistent under them (or, where nothing is, less
+    // inconsistent than the best candidate), it is a false alarm with a switch.
     let mut pick = pick;
     let loss_picked = cands[pick]
         .transition
         .is_some_and(|t| lib.transitions[t].transition.kind == TransitionKind::Loss);
-    if loss_picked && !consistent.contains(&0) && snap.decided {
+    if !consistent.contains(&0) && (loss_picked || consistent.is_empty()) && snap.decided {
         let n_dec = eng.decisions.len();
         eng.counters = counters.clone();
         let mut cf = snap.clone();
@@ -1926,7 +1945,15 @@ fn decide(
                 counters: counters.clone(),
             };
             run_buffer(&mut c);
-            if c.stat.is_finite() && p_value(c.stat, c.dof) > alpha {
+            let z = |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
+            // Consistent: the fewest contacts changed. Where nothing is consistent, the
+            // least inconsistent.
+            let better = if consistent.is_empty() {
+                z(&c) < z(&cands[pick])
+            } else {
+                p_value(c.stat, c.dof) > alpha
+            };
+            if c.stat.is_finite() && better {
                 cands[0] = c;
                 pick = 0;
                 adopted = true;

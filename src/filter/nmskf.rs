@@ -203,6 +203,10 @@ pub struct UpdateInfo {
     /// degree of freedom per EC); the rest is the wrench equations' given the poses.
     /// A lost contact shows here, a gained one in the rest.
     pub nis_pose: f64,
+    /// Each EC's pose equation on its own (block order): its innovation over its
+    /// standard deviation, `ν_i / √S_ii` (empty in free space). The EC whose vertex
+    /// has left its face shows here.
+    pub pose_z: Vec<f64>,
     /// `log p(η)` of the sample: contribution to the NMSKF log marginal likelihood.
     pub log_likelihood: f64,
     /// Wrench decomposition (eq. 30): `φ̂` per EC after the update.
@@ -424,10 +428,11 @@ struct Scratch {
 }
 
 /// The tested equations of one update (pose rows and the wrench rows outside the span).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 struct Tested {
     nis: f64,
     nis_pose: f64,
+    pose_z: Vec<f64>,
     n_h: usize,
     log_lik: f64,
     /// The sample's friction evidence `(vᵀv, yᵀv)` (see [`Nmskf::friction_coefficient`]).
@@ -1482,6 +1487,9 @@ impl Nmskf {
                 sc.s[r2 + r1 * m] = v;
             }
         }
+        let pose_z: Vec<f64> = (0..k)
+            .map(|i| -sc.e0[i] / sc.s[i + i * m].max(f64::MIN_POSITIVE).sqrt())
+            .collect();
         if !cholesky_in_place(&mut sc.s, m) {
             return Err(FilterError::NotPositiveDefinite {
                 what: "innovation covariance H P Hᵀ + D R Dᵀ",
@@ -1628,6 +1636,7 @@ impl Nmskf {
         Ok(Some(Tested {
             nis,
             nis_pose,
+            pose_z,
             n_h,
             log_lik,
             mu_sample,
@@ -1647,6 +1656,7 @@ impl Nmskf {
                 nis,
                 n_h: 6,
                 nis_pose: 0.0,
+                pose_z: vec![],
                 log_likelihood: ll,
                 phi: vec![],
                 phi_std: vec![],
@@ -1662,6 +1672,7 @@ impl Nmskf {
             nis: t.nis,
             n_h: t.n_h,
             nis_pose: t.nis_pose,
+            pose_z: t.pose_z.clone(),
             log_likelihood: t.log_lik,
             phi,
             phi_std,
