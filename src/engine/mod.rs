@@ -321,6 +321,16 @@ struct Cf {
     skipped: std::collections::BTreeSet<String>,
 }
 
+impl Cf {
+    /// The names of the selected primitive and reduced models.
+    fn models(&self) -> (Option<String>, Option<String>) {
+        (
+            self.primitive.as_ref().map(|r| r.1.clone()),
+            self.reduction.as_ref().map(|r| r.1.clone()),
+        )
+    }
+}
+
 /// Selection levels, in the order they are applied.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum Level {
@@ -1033,10 +1043,7 @@ impl<'a> Engine<'a> {
             cf.selected_key = Some(key.clone());
         }
         if let Some((_, (prim, red), proj, _)) = best {
-            let old = (
-                cf.primitive.as_ref().map(|r| r.1.clone()),
-                cf.reduction.as_ref().map(|r| r.1.clone()),
-            );
+            let old = cf.models();
             let new = (
                 prim.as_ref().map(|r| r.1.clone()),
                 red.as_ref().map(|r| r.1.clone()),
@@ -1322,6 +1329,14 @@ struct Candidate {
     /// candidate names them from the same counters, and only the chosen one's
     /// names are spent (ids stay consecutive: the fourth vertex touched is `v4`).
     counters: BTreeMap<String, usize>,
+}
+
+impl Candidate {
+    /// The standardised χ² excess of the window, `(stat − dof) / √(2 dof)`: how
+    /// inconsistent the candidate is, where none is consistent.
+    fn excess(&self) -> f64 {
+        (self.stat - self.dof as f64) / (2.0 * self.dof.max(1) as f64).sqrt()
+    }
 }
 
 fn p_value(stat: f64, dof: usize) -> f64 {
@@ -1895,10 +1910,9 @@ fn decide(
         // None is consistent: the least inconsistent (standardised χ² excess).
         (0..cands.len())
             .min_by(|&a, &b| {
-                let z =
-                    |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
-                z(&cands[a])
-                    .partial_cmp(&z(&cands[b]))
+                cands[a]
+                    .excess()
+                    .partial_cmp(&cands[b].excess())
                     .unwrap_or(std::cmp::Ordering::Equal)
             })
             .unwrap_or(0)
@@ -1927,14 +1941,8 @@ fn decide(
         let n_dec = eng.decisions.len();
         eng.counters = counters.clone();
         let mut cf = snap.clone();
-        let models = |c: &Cf| {
-            (
-                c.primitive.as_ref().map(|r| r.1.clone()),
-                c.reduction.as_ref().map(|r| r.1.clone()),
-            )
-        };
         let mut adopted = false;
-        if eng.select_models(&mut cf, det, false).is_ok() && models(&cf) != models(snap) {
+        if eng.select_models(&mut cf, det, false).is_ok() && cf.models() != snap.models() {
             let mut c = Candidate {
                 transition: None,
                 rank: 0,
@@ -1945,11 +1953,10 @@ fn decide(
                 counters: counters.clone(),
             };
             run_buffer(&mut c);
-            let z = |c: &Candidate| (c.stat - c.dof as f64) / (2.0 * c.dof.max(1) as f64).sqrt();
             // Consistent: the fewest contacts changed. Where nothing is consistent, the
             // least inconsistent.
             let better = if consistent.is_empty() {
-                z(&c) < z(&cands[pick])
+                c.excess() < cands[pick].excess()
             } else {
                 p_value(c.stat, c.dof) > alpha
             };

@@ -822,10 +822,10 @@ impl Nmskf {
         }
         self.history.push_back((sample.t, sample.pose));
         match stepped? {
-            None => Ok(self.info(sample, &Tested::default())),
+            None => Ok(self.info(sample, Tested::default())),
             Some(t) => {
                 self.log_evidence += t.log_lik;
-                Ok(self.info(sample, &t))
+                Ok(self.info(sample, t))
             }
         }
     }
@@ -1644,7 +1644,7 @@ impl Nmskf {
     }
 
     /// Free-space consistency or the wrench decomposition after an update.
-    fn info(&self, sample: &Sample, t: &Tested) -> UpdateInfo {
+    fn info(&self, sample: &Sample, t: Tested) -> UpdateInfo {
         let ww = self.whiten * sample.wrench;
         if self.blocks.is_empty() {
             let nis = ww.norm_squared();
@@ -1672,7 +1672,7 @@ impl Nmskf {
             nis: t.nis,
             n_h: t.n_h,
             nis_pose: t.nis_pose,
-            pose_z: t.pose_z.clone(),
+            pose_z: t.pose_z,
             log_likelihood: t.log_lik,
             phi,
             phi_std,
