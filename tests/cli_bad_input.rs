@@ -369,3 +369,27 @@ fn demo_into_a_file_fails_cleanly() {
     );
     assert_eq!(listing(dir.path()), vec!["taken"]);
 }
+
+/// `--sensor-noise` takes four positive standard deviations; anything else is refused
+/// before any work, naming the option and the value.
+#[test]
+fn sensor_noise_option_is_validated() {
+    for (value, needle) in [
+        ("0.1,0.01,1e-4", "found 3 value(s)"),
+        (
+            "0.1,0.01,1e-4,-5e-4",
+            "orientation (rad) standard deviation must be positive",
+        ),
+        (
+            "0.1,abc,1e-4,5e-4",
+            "torque (N·m) standard deviation `abc` is not a number",
+        ),
+    ] {
+        let (dir, out) = run_text(&good(), &["--sensor-noise", value]);
+        assert_rejected(dir.path(), &out, &["--sensor-noise", needle], &["demo.csv"]);
+    }
+    // A valid value is accepted.
+    let (dir, out) = run_text(&good(), &["--sensor-noise", "0.2,0.02,2e-4,1e-3"]);
+    assert_eq!(out.code, 0, "stderr:\n{}", out.stderr);
+    assert!(dir.path().join("model.json").exists());
+}

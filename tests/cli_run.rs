@@ -267,6 +267,45 @@ fn simulate_writes_the_simulators_samples_and_truth() {
     assert_ne!(read("d.csv"), read("f.csv"));
 }
 
+/// `simulate --sensor-noise` writes the scenario with that sensor: the wrench of the
+/// free-space samples at the start (no contact, so noise alone) has the given
+/// standard deviations, and the trajectory and truth are the scenario's.
+#[test]
+fn simulate_with_a_sensor_noise_writes_that_noise() {
+    let dir = tmp();
+    let out = polyfeat(
+        dir.path(),
+        &[
+            "simulate",
+            "--scenario",
+            "cube_in_corner",
+            "--seed",
+            "3",
+            "--sensor-noise",
+            "1.5,0.2,1e-3,5e-3",
+            "--out",
+            "d.csv",
+        ],
+    );
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    let got = read_demonstration(&dir.path().join("d.csv"), 1).unwrap();
+    let sim0 = sim::simulate(&sim::scenario("cube_in_corner").unwrap(), 3).unwrap();
+    let free = sim0.truth.segments[0].end + 1;
+    assert!(free >= 150, "a free-space start of {free} samples");
+    for (axis, want) in [(0, 1.5), (1, 1.5), (2, 1.5), (3, 0.2), (4, 0.2), (5, 0.2)] {
+        let v: Vec<f64> = got.samples[..free].iter().map(|s| s.wrench[axis]).collect();
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        // The sample standard deviation of n normal values: relative error ≈ 1/√(2n).
+        assert!(
+            (sd / want - 1.0).abs() < 4.0 / (2.0 * n).sqrt(),
+            "wrench axis {axis}: sd {sd}, want {want}"
+        );
+    }
+    assert_eq!(got.samples.len(), sim0.samples.len());
+}
+
 #[test]
 fn simulate_list_names_every_scenario() {
     let out = polyfeat(&repo(), &["simulate", "--list"]);

@@ -56,6 +56,75 @@ pub struct RunArgs {
     /// Write the consistency trace (NIS, SNIS, transient statistic) here.
     #[arg(long, value_name = "TRACE.csv")]
     pub trace: Option<PathBuf>,
+    /// Standard deviations of the sensor's noise, `FORCE,TORQUE,POSITION,ORIENTATION`
+    /// in N, N·m, m, rad (default the paper's: 0.1,0.01,1e-4,5e-4). The filter adds
+    /// to it the model errors of the library's noise factors.
+    #[arg(long, value_name = "F,T,P,O", value_parser = parse_sensor_noise)]
+    pub sensor_noise: Option<SensorNoise>,
+}
+
+/// Standard deviations of a force/torque and pose sensor (`--sensor-noise`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorNoise {
+    /// Force (N).
+    pub force: f64,
+    /// Torque (N·m).
+    pub torque: f64,
+    /// Position (m).
+    pub position: f64,
+    /// Orientation (rad).
+    pub orientation: f64,
+}
+
+impl SensorNoise {
+    /// As the filter's noise model.
+    pub fn model(&self) -> crate::filter::NoiseModel {
+        crate::filter::NoiseModel::from_std(
+            self.position,
+            self.orientation,
+            self.force,
+            self.torque,
+        )
+    }
+}
+
+/// `FORCE,TORQUE,POSITION,ORIENTATION`: four positive numbers in N, N·m, m, rad.
+pub fn parse_sensor_noise(s: &str) -> Result<SensorNoise, String> {
+    const NAMES: [&str; 4] = [
+        "force (N)",
+        "torque (N·m)",
+        "position (m)",
+        "orientation (rad)",
+    ];
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 4 {
+        return Err(format!(
+            "expected four standard deviations FORCE,TORQUE,POSITION,ORIENTATION (N, N·m, m, rad), e.g. 0.1,0.01,1e-4,5e-4; found {} value(s)",
+            parts.len()
+        ));
+    }
+    let mut v = [0.0; 4];
+    for (i, (p, name)) in parts.iter().zip(NAMES).enumerate() {
+        v[i] = match p.parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 => x,
+            Ok(x) => {
+                return Err(format!(
+                    "the {name} standard deviation must be positive and finite, found {x}"
+                ))
+            }
+            Err(_) => {
+                return Err(format!(
+                    "the {name} standard deviation `{p}` is not a number"
+                ))
+            }
+        };
+    }
+    Ok(SensorNoise {
+        force: v[0],
+        torque: v[1],
+        position: v[2],
+        orientation: v[3],
+    })
 }
 
 /// Why a command failed. Every variant is shown with the file and position it is
@@ -491,7 +560,10 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
         (None, None) => ModelFormat::Json,
     };
     let lib = load_library(a.library.as_deref())?;
-    let cfg = EngineConfig::from_library(&lib);
+    let mut cfg = EngineConfig::from_library(&lib);
+    if let Some(n) = &a.sensor_noise {
+        cfg.sensor_noise = n.model();
+    }
     let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
     show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {
         path: "<stderr>".into(),

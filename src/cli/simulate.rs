@@ -27,14 +27,30 @@ pub struct SimulateArgs {
     /// Write the ground truth (geometry, segments, noiseless signals) here as JSON.
     #[arg(long, value_name = "TRUTH.json")]
     pub truth: Option<PathBuf>,
+    /// The sensor's noise instead of the scenario's, `FORCE,TORQUE,POSITION,ORIENTATION`
+    /// in N, N·m, m, rad (as `run --sensor-noise`).
+    #[arg(long, value_name = "F,T,P,O", value_parser = super::pipeline::parse_sensor_noise)]
+    pub sensor_noise: Option<super::pipeline::SensorNoise>,
 }
 
 /// Simulate a built-in scenario by name.
-pub fn simulate_named(name: &str, seed: u64) -> Result<Simulation, CommandError> {
-    let sc = sim::scenario(name).ok_or_else(|| CommandError::UnknownScenario {
+pub fn simulate_named(
+    name: &str,
+    seed: u64,
+    noise: Option<&super::pipeline::SensorNoise>,
+) -> Result<Simulation, CommandError> {
+    let mut sc = sim::scenario(name).ok_or_else(|| CommandError::UnknownScenario {
         name: name.to_string(),
         suggestion: crate::diag::did_you_mean(name, sim::scenario_names().iter().copied()),
     })?;
+    if let Some(n) = noise {
+        sc = sc.with_noise(sim::Noise {
+            force: n.force,
+            torque: n.torque,
+            position: n.position,
+            orientation: n.orientation,
+        });
+    }
     sim::simulate(&sc, seed).map_err(|source| CommandError::Sim {
         scenario: name.to_string(),
         source,
@@ -120,7 +136,7 @@ fn run_inner(a: &SimulateArgs, out: &mut dyn Write) -> Result<(), CommandError> 
     if let Some(t) = &a.truth {
         output::check_writable(t)?;
     }
-    let sim = simulate_named(name, a.seed)?;
+    let sim = simulate_named(name, a.seed, a.sensor_noise.as_ref())?;
     write_simulation(&sim, name, a.seed, csv, a.truth.as_deref())?;
     let contacts = sim.truth.contact_segments().count();
     writeln!(

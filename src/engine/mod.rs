@@ -65,7 +65,9 @@ const FACE_TIE_STD: f64 = 1e-4;
 /// statistical settings the library declares.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EngineConfig {
-    /// Sensor noise (standard deviations of the instrument).
+    /// Sensor noise (covariances of the instrument; default the paper's, V-A). The
+    /// filter adds the model errors of `pose_factor` and `wrench_factor` to it
+    /// ([`NoiseModel::with_model_error`]).
     pub sensor_noise: NoiseModel,
     /// Factor on the pose standard deviations (V-A: 5).
     pub pose_factor: f64,
@@ -229,9 +231,14 @@ impl EngineConfig {
         }
     }
 
+    /// The filter's measurement noise: the sensor's, plus the model errors of V-A's
+    /// factors ([`NoiseModel::with_model_error`], set for the paper's sensor).
     fn filter_noise(&self) -> NoiseModel {
-        self.sensor_noise
-            .inflated(self.pose_factor, self.wrench_factor)
+        self.sensor_noise.with_model_error(
+            &NoiseModel::paper_sensor(),
+            self.pose_factor,
+            self.wrench_factor,
+        )
     }
 }
 

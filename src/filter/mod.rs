@@ -155,6 +155,26 @@ impl NoiseModel {
             wrench: self.wrench * (wrench_factor * wrench_factor),
         }
     }
+
+    /// This sensor's noise plus the model errors V-A's factors stand for:
+    /// `Σ = Σ_sensor + (f² − 1) Σ_reference`, with `reference` the sensor the factors
+    /// were set for (the paper's). The factors absorb what the equations leave out
+    /// (linearisation, friction), which does not grow with a noisier sensor; for the
+    /// reference sensor itself this is [`NoiseModel::inflated`].
+    pub fn with_model_error(
+        &self,
+        reference: &NoiseModel,
+        pose_factor: f64,
+        wrench_factor: f64,
+    ) -> Self {
+        // Written as the reference's inflated noise plus the difference of the sensors,
+        // so that for the reference sensor itself it is exactly `inflated`.
+        let inflated = reference.inflated(pose_factor.max(1.0), wrench_factor.max(1.0));
+        NoiseModel {
+            pose: inflated.pose + (self.pose - reference.pose),
+            wrench: inflated.wrench + (self.wrench - reference.wrench),
+        }
+    }
 }
 
 /// Prior of a new elementary contact's primitive parameters (V-A).
