@@ -284,3 +284,42 @@ fn a_contact_whose_pose_equation_holds_is_not_lost() {
     }
     assert_eq!(checked, 2);
 }
+
+/// A gained contact put at an existing vertex (`v5 = v2`) leaves no new vertex to
+/// reduce: a reduction of v5's position would constrain old geometry. On
+/// `cube_in_corner` seed 1 (the demo's), "v5 = v2 + v5 at v4's height" used to win
+/// CF5: it moved v4 onto v1 and both wall contacts onto the floor's corner line,
+/// where the wall's tilt is free, and the wall ended 83° off. Such pairs are not
+/// compared; the wall ends within a degree of the truth.
+#[test]
+fn a_new_contact_at_an_old_vertex_does_not_reduce_old_geometry() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let sim = simulate(&scenario("cube_in_corner").unwrap(), 1).unwrap();
+    let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+    let cf5: Vec<_> = out
+        .model
+        .segments
+        .iter()
+        .filter(|s| s.formation == "face_face_edge")
+        .collect();
+    assert!(!cf5.is_empty(), "CF5 recognised");
+    for s in &cf5 {
+        for key in s.log_evidence.keys() {
+            assert!(
+                !(key.starts_with("v5 = v") && key.contains("v5 in the object plane")),
+                "compared: {key}"
+            );
+        }
+    }
+    let truth = sim.truth.face("f2").expect("the wall");
+    let n = nalgebra::Vector3::from(truth.normal);
+    let wall = out
+        .model
+        .environment_faces
+        .iter()
+        .map(|f| nalgebra::Vector3::from(f.normal).angle(&n).to_degrees())
+        .fold(f64::INFINITY, f64::min);
+    assert!(wall < 1.0, "the wall is {wall}° off");
+}

@@ -31,7 +31,10 @@
 //!    becomes more plausible the engine switches and records the switch. In a CF
 //!    entered by a gain, a model that puts the gained EC on a face whose other
 //!    contacts carry every normal force on it is not selected: it is the previous CF
-//!    (the same rule as in step 3, on the reduced model's estimate).
+//!    (the same rule as in step 3, on the reduced model's estimate). A primitive model
+//!    that puts the gained contact at an existing vertex (`v5 = v2`) is not combined
+//!    with reductions of the new vertex's position: there is no new vertex, and they
+//!    would reduce old geometry that earlier CFs estimated.
 //!
 //! The engine never prints; [`run`] returns a [`report::RunOutput`].
 
@@ -500,6 +503,37 @@ fn weighted_information(
         .tempered(cfg.likelihood_tempering)
 }
 
+/// The state columns of the vertex of the CF's last EC when the CF was entered by a
+/// gain (the gained contact is the last block) and that EC is vertex-face.
+fn new_vertex_columns(lib: &CompiledLibrary, cf: &Cf) -> Option<std::ops::Range<usize>> {
+    let tid = cf.origin?;
+    if lib.transitions[tid].transition.kind != TransitionKind::Gain {
+        return None;
+    }
+    let kinds = kinds_of(lib, cf.template);
+    let last = *kinds.last()?;
+    if last != EcKind::VertexFace {
+        return None;
+    }
+    let o: usize = kinds[..kinds.len() - 1]
+        .iter()
+        .map(|k| k.model().n_params())
+        .sum();
+    Some(o..o + 3)
+}
+
+/// Whether a constraint set's Jacobian at `x` has a non-zero entry in `cols`.
+fn touches(c: &dyn Constraints, cols: &std::ops::Range<usize>, x: &DVector<f64>) -> bool {
+    let (m, n) = (c.len(), x.len());
+    if m == 0 || cols.end > n {
+        return false;
+    }
+    let mut res = vec![0.0; m];
+    let mut jac = vec![0.0; m * n];
+    c.eval(x.as_slice(), &mut res, &mut jac);
+    (0..m).any(|r| cols.clone().any(|j| jac[r * n + j] != 0.0))
+}
+
 /// Whether every object vertex of the model (the vertex of each v-f EC) lies within
 /// `k` prior standard deviations of its prior mean (Mahalanobis distance under the
 /// primitive prior); see [`EngineConfig::vertex_prior_support`].
@@ -963,7 +997,27 @@ impl<'a> Engine<'a> {
                 cons.push(inst);
             }
             let prim_name = prim.as_ref().map(|p| p.1.name.clone());
+            // A primitive model that puts the gained contact at an existing vertex
+            // (`v5 = v2`) leaves no new vertex: a reduction of the new vertex's
+            // position would then constrain an old one, which earlier CFs estimated
+            // and reduced (with `v5 = v2`, "v5 at v4's height" moves v4 to v2's
+            // height: onto v1 and the floor's corner line, where the wall's tilt is
+            // free). Such reductions are not compared.
+            let new_vertex = new_vertex_columns(self.lib, cf);
+            let pinned = new_vertex.as_ref().is_some_and(|cols| {
+                prim.as_ref()
+                    .is_some_and(|(_, inst)| touches(inst, cols, &post.lin))
+            });
             for (ri, red) in reds.iter().enumerate() {
+                if pinned
+                    && red.as_ref().is_some_and(|(_, inst)| {
+                        new_vertex
+                            .as_ref()
+                            .is_some_and(|cols| touches(inst, cols, &post.lin))
+                    })
+                {
+                    continue;
+                }
                 let mut all = cons.clone();
                 let mut mm = m.clone();
                 if let Some((_, inst)) = red {
