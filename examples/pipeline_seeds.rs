@@ -65,12 +65,7 @@ fn main() {
             let mut not_strict: Vec<String> = Vec::new();
             let timely_hits = seen.transitions.iter().filter(|t| timely(t)).count();
             for &(t, hit) in &seen.transitions {
-                let settled = sim
-                    .truth
-                    .segments
-                    .iter()
-                    .find(|g| g.start >= t && g.kind != polyfeat::sim::SegmentKind::Transient)
-                    .map_or(t, |g| g.start);
+                let settled = sim.truth.settled(t);
                 let detected = model.decisions.iter().any(|d| {
                     d.what == "transition"
                         && d.sample + cfg.snis_window >= t

@@ -55,12 +55,7 @@ fn contact_loss_sequence_is_recognised() {
         let mut prev: Option<&Vec<polyfeat::sim::TruthContact>> = None;
         for s in &sim.truth.segments {
             if prev != Some(&s.contacts) {
-                let settled = sim
-                    .truth
-                    .segments
-                    .iter()
-                    .find(|g| g.start >= s.start && g.kind != polyfeat::sim::SegmentKind::Transient)
-                    .map_or(s.start, |g| g.start);
+                let settled = sim.truth.settled(s.start);
                 truth.push((s.start, settled));
             }
             prev = Some(&s.contacts);

@@ -63,12 +63,7 @@ fn a_noisier_sensor_told_to_the_pipeline_keeps_the_sequence() {
         // it to 20 samples after its transient (at ten times the noise a gain takes
         // longer to show than the 6 samples of the paper's sensor).
         for &t in &truth {
-            let settled = sim
-                .truth
-                .segments
-                .iter()
-                .find(|g| g.start >= t && g.kind != polyfeat::sim::SegmentKind::Transient)
-                .map_or(t, |g| g.start);
+            let settled = sim.truth.settled(t);
             if changes
                 .iter()
                 .any(|&g| g + cfg.snis_window >= t && g <= settled + 20)

@@ -731,3 +731,24 @@ fn simulation_is_fast() {
     let limit = if cfg!(debug_assertions) { 3.0 } else { 0.1 };
     assert!(el.as_secs_f64() < limit, "simulate took {el:?}");
 }
+
+/// `Truth::settled`: every sample from a contact change to its settled sample is a
+/// transient one, and the settled sample is not; on every built-in scenario.
+#[test]
+fn settled_is_the_first_sample_after_a_transition_s_transient() {
+    let mut checked = 0;
+    for name in scenario_names() {
+        let sim = run(name, 2);
+        let t = &sim.truth;
+        for c in t.transitions() {
+            let s = t.settled(c);
+            assert!(s >= c);
+            for k in c..s {
+                assert_eq!(t.segment_at(k).unwrap().kind, SegmentKind::Transient);
+            }
+            assert_ne!(t.segment_at(s).unwrap().kind, SegmentKind::Transient);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 12, "{checked} transitions checked");
+}

@@ -600,6 +600,15 @@ impl Truth {
             .collect()
     }
 
+    /// The first sample after the transient that begins at sample `t` (the start of
+    /// the first non-transient segment from `t` on; `t` itself if there is none).
+    pub fn settled(&self, t: usize) -> usize {
+        self.segments
+            .iter()
+            .find(|g| g.start >= t && g.kind != SegmentKind::Transient)
+            .map_or(t, |g| g.start)
+    }
+
     /// An environment face by id.
     pub fn face(&self, id: &str) -> Option<&TruthFace> {
         self.faces.iter().find(|f| f.id == id)
