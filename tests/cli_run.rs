@@ -306,6 +306,39 @@ fn simulate_with_a_sensor_noise_writes_that_noise() {
     assert_eq!(got.samples.len(), sim0.samples.len());
 }
 
+/// `run` warns when the free-space wrench (the sensor's noise alone) scatters far
+/// more than the sensor noise it assumes, and names the option; not when told, and
+/// not on the paper's sensor.
+#[test]
+fn run_warns_of_a_sensor_noisier_than_assumed() {
+    let dir = tmp();
+    let noisy = "1,0.1,1e-3,5e-3";
+    for (seed, file, noise) in [(1, "noisy.csv", Some(noisy)), (1, "paper.csv", None)] {
+        let mut args = vec!["simulate", "--scenario", "contact_loss", "--out", file];
+        let s = seed.to_string();
+        args.extend(["--seed", s.as_str()]);
+        if let Some(n) = noise {
+            args.extend(["--sensor-noise", n]);
+        }
+        let out = polyfeat(dir.path(), &args);
+        assert_eq!(out.code, 0, "{}", out.stderr);
+    }
+    let untold = polyfeat(dir.path(), &["run", "noisy.csv"]);
+    assert_eq!(untold.code, 0, "{}", untold.stderr);
+    assert!(
+        untold.stderr.contains("warning: noisy.csv: in free space")
+            && untold.stderr.contains("--sensor-noise"),
+        "no warning:\n{}",
+        untold.stderr
+    );
+    let told = polyfeat(dir.path(), &["run", "noisy.csv", "--sensor-noise", noisy]);
+    assert_eq!(told.code, 0, "{}", told.stderr);
+    assert!(!told.stderr.contains("in free space"), "{}", told.stderr);
+    let paper = polyfeat(dir.path(), &["run", "paper.csv"]);
+    assert_eq!(paper.code, 0, "{}", paper.stderr);
+    assert!(!paper.stderr.contains("in free space"), "{}", paper.stderr);
+}
+
 #[test]
 fn simulate_list_names_every_scenario() {
     let out = polyfeat(&repo(), &["simulate", "--list"]);

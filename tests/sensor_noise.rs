@@ -78,3 +78,38 @@ fn a_noisier_sensor_told_to_the_pipeline_keeps_the_sequence() {
     assert!(spurious <= 5, "{spurious} spurious CF changes over 5 seeds");
     assert!(matched >= 15, "{matched} of {total} transitions matched");
 }
+
+/// `free_space_scatter` recovers the sensor's wrench noise from the recognised
+/// free-space segment: on `contact_loss` with 1 N and 0.1 N·m (and the paper's
+/// sensor), within the spread of a robust estimate over ~200 samples (20 %).
+#[test]
+fn the_free_space_scatter_is_the_sensor_noise() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let mut checked = 0;
+    for (force, torque) in [(1.0, 0.1), (0.1, 0.01)] {
+        let noise = Noise {
+            force,
+            torque,
+            ..Noise::default()
+        };
+        let sim = simulate(&scenario("contact_loss").unwrap().with_noise(noise), 4).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let sc = polyfeat::engine::report::free_space_scatter(&out.model, &sim.samples, 20)
+            .expect("a free-space segment");
+        assert!(sc.end - sc.start >= 50, "segment {}..{}", sc.start, sc.end);
+        assert!(
+            (sc.force / force - 1.0).abs() < 0.2,
+            "force {} for {force}",
+            sc.force
+        );
+        assert!(
+            (sc.torque / torque - 1.0).abs() < 0.2,
+            "torque {} for {torque}",
+            sc.torque
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}

@@ -264,6 +264,42 @@ pub fn show_warnings(err: &mut dyn Write, warnings: &[IoWarning]) -> std::io::Re
     Ok(())
 }
 
+/// How many times the sensor noise the filter was told the free-space wrench may
+/// scatter before `run` warns.
+const NOISE_WARNING_RATIO: f64 = 3.0;
+
+/// A warning when the wrench of the demonstration's free space (where it is the
+/// sensor's noise alone) scatters far more than the sensor noise the filter assumes:
+/// the SNIS then fires on noise; `--sensor-noise` tells the filter.
+pub fn noise_warning(
+    model: &ModelReport,
+    samples: &[Sample],
+    cfg: &EngineConfig,
+    demo: &Path,
+) -> Option<String> {
+    let sc = engine::report::free_space_scatter(model, samples, 20)?;
+    let told = |r: std::ops::Range<usize>| {
+        r.map(|i| cfg.sensor_noise.wrench[(i, i)].max(0.0).sqrt())
+            .fold(0.0, f64::max)
+    };
+    let (f0, t0) = (told(0..3), told(3..6));
+    let (rf, rt) = (sc.force / f0, sc.torque / t0);
+    (rf > NOISE_WARNING_RATIO || rt > NOISE_WARNING_RATIO).then(|| {
+        format!(
+            "warning: {}: in free space (samples {}-{}) the wrench scatters {:.3} N and {:.4} N·m, {:.1}× and {:.1}× the sensor noise assumed ({} N, {} N·m); give the sensor's noise with --sensor-noise FORCE,TORQUE,POSITION,ORIENTATION",
+            demo.display(),
+            sc.start,
+            sc.end,
+            sc.force,
+            sc.torque,
+            rf,
+            rt,
+            f0,
+            t0
+        )
+    })
+}
+
 /// Run the engine, with a progress bar on stderr for long inputs when stderr is a
 /// terminal.
 pub fn run_engine(
@@ -570,6 +606,12 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
         source: e,
     })?;
     let res = run_engine(&lib, &cfg, &demo.samples, &a.demo)?;
+    if let Some(text) = noise_warning(&res.model, &demo.samples, &cfg, &a.demo) {
+        writeln!(err, "{text}").map_err(|e| IoError::Write {
+            path: "<stderr>".into(),
+            source: e,
+        })?;
+    }
     let mut set = OutputSet::new();
     stage_outputs(
         &mut set,

@@ -211,3 +211,60 @@ pub struct RunOutput {
     /// Per-sample trace (trace.csv).
     pub trace: Vec<TraceRow>,
 }
+
+/// How much the measured wrench scatters in a free-space segment: there it is the
+/// sensor's noise alone (the object touches nothing), to compare with the noise the
+/// filter was told.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FreeScatter {
+    /// The segment's first and last sample (inclusive).
+    pub start: usize,
+    /// Last sample.
+    pub end: usize,
+    /// Standard deviation of the force (N) and torque (N·m), the largest over the three
+    /// axes of each.
+    pub force: f64,
+    /// Torque (N·m).
+    pub torque: f64,
+}
+
+/// The wrench scatter of the longest recognised free-space segment of at least
+/// `min_len` samples ([`FreeScatter`]). Robust to slow drift and outliers: per axis the
+/// median absolute sample-to-sample difference, `σ ≈ MAD(Δw) / (0.6745 √2)`.
+pub fn free_space_scatter(
+    model: &ModelReport,
+    samples: &[crate::geometry::Sample],
+    min_len: usize,
+) -> Option<FreeScatter> {
+    let seg = model
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Free && s.end < samples.len())
+        .filter(|s| s.end + 1 >= s.start + min_len.max(3))
+        .max_by_key(|s| s.end - s.start)?;
+    let w = &samples[seg.start..=seg.end];
+    let sd = |axis: usize| {
+        let mut d: Vec<f64> = w
+            .windows(2)
+            .map(|p| (p[1].wrench[axis] - p[0].wrench[axis]).abs())
+            .filter(|v| v.is_finite())
+            .collect();
+        if d.is_empty() {
+            return 0.0;
+        }
+        d.sort_by(f64::total_cmp);
+        let n = d.len();
+        let med = if n % 2 == 1 {
+            d[n / 2]
+        } else {
+            0.5 * (d[n / 2 - 1] + d[n / 2])
+        };
+        med / (0.674_489_75 * std::f64::consts::SQRT_2)
+    };
+    Some(FreeScatter {
+        start: seg.start,
+        end: seg.end,
+        force: (0..3).map(sd).fold(0.0, f64::max),
+        torque: (3..6).map(sd).fold(0.0, f64::max),
+    })
+}
