@@ -1002,7 +1002,9 @@ impl<'a> Engine<'a> {
             // position would then constrain an old one, which earlier CFs estimated
             // and reduced (with `v5 = v2`, "v5 at v4's height" moves v4 to v2's
             // height: onto v1 and the floor's corner line, where the wall's tilt is
-            // free). Such reductions are not compared.
+            // free). Such reductions are not compared. (Tested on the Jacobians: a
+            // primitive and a reduction that both constrain the new vertex's
+            // coordinates; the shipped primitives that do are `v_new = v_j`.)
             let new_vertex = new_vertex_columns(self.lib, cf);
             let pinned = new_vertex.as_ref().is_some_and(|cols| {
                 prim.as_ref()
