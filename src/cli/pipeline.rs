@@ -60,36 +60,11 @@ pub struct RunArgs {
     /// in N, N·m, m, rad (default the paper's: 0.1,0.01,1e-4,5e-4). The filter adds
     /// to it the model errors of the library's noise factors.
     #[arg(long, value_name = "F,T,P,O", value_parser = parse_sensor_noise)]
-    pub sensor_noise: Option<SensorNoise>,
-}
-
-/// Standard deviations of a force/torque and pose sensor (`--sensor-noise`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SensorNoise {
-    /// Force (N).
-    pub force: f64,
-    /// Torque (N·m).
-    pub torque: f64,
-    /// Position (m).
-    pub position: f64,
-    /// Orientation (rad).
-    pub orientation: f64,
-}
-
-impl SensorNoise {
-    /// As the filter's noise model.
-    pub fn model(&self) -> crate::filter::NoiseModel {
-        crate::filter::NoiseModel::from_std(
-            self.position,
-            self.orientation,
-            self.force,
-            self.torque,
-        )
-    }
+    pub sensor_noise: Option<crate::sim::Noise>,
 }
 
 /// `FORCE,TORQUE,POSITION,ORIENTATION`: four positive numbers in N, N·m, m, rad.
-pub fn parse_sensor_noise(s: &str) -> Result<SensorNoise, String> {
+pub fn parse_sensor_noise(s: &str) -> Result<crate::sim::Noise, String> {
     const NAMES: [&str; 4] = [
         "force (N)",
         "torque (N·m)",
@@ -119,7 +94,7 @@ pub fn parse_sensor_noise(s: &str) -> Result<SensorNoise, String> {
             }
         };
     }
-    Ok(SensorNoise {
+    Ok(crate::sim::Noise {
         force: v[0],
         torque: v[1],
         position: v[2],

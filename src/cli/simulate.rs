@@ -30,26 +30,21 @@ pub struct SimulateArgs {
     /// The sensor's noise instead of the scenario's, `FORCE,TORQUE,POSITION,ORIENTATION`
     /// in N, N·m, m, rad (as `run --sensor-noise`).
     #[arg(long, value_name = "F,T,P,O", value_parser = super::pipeline::parse_sensor_noise)]
-    pub sensor_noise: Option<super::pipeline::SensorNoise>,
+    pub sensor_noise: Option<sim::Noise>,
 }
 
 /// Simulate a built-in scenario by name.
 pub fn simulate_named(
     name: &str,
     seed: u64,
-    noise: Option<&super::pipeline::SensorNoise>,
+    noise: Option<&sim::Noise>,
 ) -> Result<Simulation, CommandError> {
     let mut sc = sim::scenario(name).ok_or_else(|| CommandError::UnknownScenario {
         name: name.to_string(),
         suggestion: crate::diag::did_you_mean(name, sim::scenario_names().iter().copied()),
     })?;
     if let Some(n) = noise {
-        sc = sc.with_noise(sim::Noise {
-            force: n.force,
-            torque: n.torque,
-            position: n.position,
-            orientation: n.orientation,
-        });
+        sc = sc.with_noise(*n);
     }
     sim::simulate(&sc, seed).map_err(|source| CommandError::Sim {
         scenario: name.to_string(),

@@ -989,6 +989,8 @@ impl<'a> Engine<'a> {
             .and_then(|k| cf.evidence.get(k))
             .map_or(f64::NEG_INFINITY, |e| e - self.cfg.reselect_skip_margin);
         let mut skipped = std::collections::BTreeSet::new();
+        // The gained contact's vertex columns (see below).
+        let new_vertex = new_vertex_columns(self.lib, cf);
         for (pi, (prim, reds)) in prims.iter().zip(&red_sets).enumerate() {
             let mut m = bm.clone();
             let mut cons: Vec<&Instance> = base.iter().collect();
@@ -1005,20 +1007,15 @@ impl<'a> Engine<'a> {
             // free). Such reductions are not compared. (Tested on the Jacobians: a
             // primitive and a reduction that both constrain the new vertex's
             // coordinates; the shipped primitives that do are `v_new = v_j`.)
-            let new_vertex = new_vertex_columns(self.lib, cf);
-            let pinned = new_vertex.as_ref().is_some_and(|cols| {
+            let pinned = new_vertex.as_ref().filter(|cols| {
                 prim.as_ref()
                     .is_some_and(|(_, inst)| touches(inst, cols, &post.lin))
             });
             for (ri, red) in reds.iter().enumerate() {
-                if pinned
-                    && red.as_ref().is_some_and(|(_, inst)| {
-                        new_vertex
-                            .as_ref()
-                            .is_some_and(|cols| touches(inst, cols, &post.lin))
-                    })
-                {
-                    continue;
+                if let (Some(cols), Some((_, inst))) = (pinned, red) {
+                    if touches(inst, cols, &post.lin) {
+                        continue;
+                    }
                 }
                 let mut all = cons.clone();
                 let mut mm = m.clone();
@@ -1395,6 +1392,19 @@ struct Candidate {
 }
 
 impl Candidate {
+    /// The false alarm: `cf` itself, not yet run over the window.
+    fn same_cf(cf: Cf, counters: BTreeMap<String, usize>) -> Self {
+        Candidate {
+            transition: None,
+            rank: 0,
+            cf,
+            stat: 0.0,
+            dof: 0,
+            infos: vec![],
+            counters,
+        }
+    }
+
     /// The standardised χ² excess of the window, `(stat − dof) / √(2 dof)`: how
     /// inconsistent the candidate is, where none is consistent.
     fn excess(&self) -> f64 {
@@ -1782,15 +1792,7 @@ fn decide(
     let mut cands: Vec<Candidate> = Vec::new();
     let counters = eng.counters.clone();
     // False alarm: the same CF.
-    cands.push(Candidate {
-        transition: None,
-        rank: 0,
-        cf: snap.clone(),
-        stat: 0.0,
-        dof: 0,
-        infos: vec![],
-        counters: counters.clone(),
-    });
+    cands.push(Candidate::same_cf(snap.clone(), counters.clone()));
     for tid in lib.transitions_from(from) {
         let tr = &lib.transitions[tid].transition;
         if tr.kind == TransitionKind::FalseAlarm || tr.to == from && tr.kind != TransitionKind::Gain
@@ -2006,15 +2008,7 @@ fn decide(
         let mut cf = snap.clone();
         let mut adopted = false;
         if eng.select_models(&mut cf, det, false).is_ok() && cf.models() != snap.models() {
-            let mut c = Candidate {
-                transition: None,
-                rank: 0,
-                cf,
-                stat: 0.0,
-                dof: 0,
-                infos: vec![],
-                counters: counters.clone(),
-            };
+            let mut c = Candidate::same_cf(cf, counters.clone());
             run_buffer(&mut c);
             // Consistent: the fewest contacts changed. Where nothing is consistent, the
             // least inconsistent.

@@ -60,6 +60,16 @@ impl Default for Noise {
 }
 
 impl Noise {
+    /// As the filter's noise model (diagonal covariances).
+    pub fn model(&self) -> crate::filter::NoiseModel {
+        crate::filter::NoiseModel::from_std(
+            self.position,
+            self.orientation,
+            self.force,
+            self.torque,
+        )
+    }
+
     /// No noise at all: the measured samples equal the ground truth.
     pub fn zero() -> Self {
         Noise {
