@@ -370,6 +370,37 @@ fn demo_into_a_file_fails_cleanly() {
     assert_eq!(listing(dir.path()), vec!["taken"]);
 }
 
+/// `simulate --rate` takes a positive number of Hz; anything else is refused before
+/// anything is written, naming the option and the value.
+#[test]
+fn simulate_rate_is_validated() {
+    for (value, needle) in [
+        ("0", "must be a positive number of Hz, found 0"),
+        ("-10", "must be a positive number of Hz, found -10"),
+        ("fast", "the sampling rate `fast` is not a number of Hz"),
+    ] {
+        let dir = tmp();
+        let out = polyfeat(
+            dir.path(),
+            &[
+                "simulate",
+                "--scenario",
+                "contact_loss",
+                "--out",
+                "d.csv",
+                &format!("--rate={value}"),
+            ],
+        );
+        assert_eq!(out.code, 2, "{value}: {}", out.stderr);
+        assert!(
+            out.stderr.contains("--rate") && out.stderr.contains(needle),
+            "{value}: {}",
+            out.stderr
+        );
+        assert!(listing(dir.path()).is_empty(), "{value}: wrote something");
+    }
+}
+
 /// `--sensor-noise` takes four positive standard deviations; anything else is refused
 /// before any work, naming the option and the value.
 #[test]

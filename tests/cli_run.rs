@@ -339,6 +339,54 @@ fn run_warns_of_a_sensor_noisier_than_assumed() {
     assert!(!paper.stderr.contains("in free space"), "{}", paper.stderr);
 }
 
+/// `simulate --rate` writes the scenario at that rate (the CSV's first comment line
+/// says how to make it again, the truth names the rate) and `run` says what it folded
+/// back to the library's 10 Hz; at the scenario's own rate it says nothing.
+#[test]
+fn a_faster_demonstration_is_simulated_and_reported() {
+    let dir = tmp();
+    for (file, rate) in [("fast.csv", Some("50")), ("own.csv", None)] {
+        let mut args = vec!["simulate", "--scenario", "contact_loss", "--out", file];
+        let truth = format!("{file}.json");
+        args.extend(["--truth", truth.as_str()]);
+        if let Some(r) = rate {
+            args.extend(["--rate", r]);
+        }
+        let out = polyfeat(dir.path(), &args);
+        assert_eq!(out.code, 0, "{}", out.stderr);
+    }
+    let text = std::fs::read_to_string(dir.path().join("fast.csv")).unwrap();
+    assert!(
+        text.lines()
+            .next()
+            .is_some_and(|l| l.ends_with("--seed 1 --rate 50")),
+        "{}",
+        text.lines().next().unwrap_or_default()
+    );
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("fast.csv.json")).unwrap())
+            .unwrap();
+    assert_eq!(truth["rate_hz"], 50.0);
+    let slow = read_demonstration(&dir.path().join("own.csv"), 1).unwrap();
+    let fast = read_demonstration(&dir.path().join("fast.csv"), 1).unwrap();
+    let span = |d: &polyfeat::io::Demonstration| d.samples.last().unwrap().t - d.samples[0].t;
+    assert!((span(&fast) - span(&slow)).abs() < 0.1, "same duration");
+    assert!(fast.samples.len() > 4 * slow.samples.len());
+    let out = polyfeat(dir.path(), &["run", "fast.csv"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(
+        out.stdout
+            .contains("sampled at 50.0000 Hz, faster than the 10 Hz")
+            && out.stdout.contains("likelihood power 0.2000")
+            && out.stdout.contains("SNIS tail probability 1.000e-3"),
+        "{}",
+        out.stdout
+    );
+    let out = polyfeat(dir.path(), &["run", "own.csv"]);
+    assert_eq!(out.code, 0, "{}", out.stderr);
+    assert!(!out.stdout.contains("sampled at"), "{}", out.stdout);
+}
+
 #[test]
 fn simulate_list_names_every_scenario() {
     let out = polyfeat(&repo(), &["simulate", "--list"]);

@@ -195,12 +195,18 @@ fn reported_covariances_cover_the_truth() {
 /// CF under that model is inconsistent, and the pipeline used to declare the wall
 /// contact lost (and regain it, three spurious changes on seed 6). Re-selected on the
 /// snapshot, the same CF's models change and the window is consistent: the recognised
-/// contact sets follow the simulator's truth.
+/// contact sets follow the simulator's truth. The settings are taken per sample at the
+/// scenario's 25 Hz (`reference_rate_hz` 25, not folded back to 10 Hz by
+/// `EngineConfig::at_rate`), under which these seeds take the wrong model first; with
+/// the folding, seed 24's contact sets follow the truth with no switch needed.
 #[test]
 fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let cfg = EngineConfig::from_library(&lib);
+    let cfg = EngineConfig {
+        reference_rate_hz: 25.0,
+        ..EngineConfig::from_library(&lib)
+    };
     let mut checked = 0;
     for seed in [6, 24] {
         let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();

@@ -158,7 +158,7 @@ fn run_inner(a: &DemoArgs, out: &mut dyn Write, _err: &mut dyn Write) -> Result<
     }
     let lib = pipeline::load_library(None)?;
     let cfg = EngineConfig::from_library(&lib);
-    let sim = simulate::simulate_named(DEMO_SCENARIO, a.seed, None)?;
+    let sim = simulate::simulate_named(DEMO_SCENARIO, a.seed, None, None)?;
     let demo_path = &paths[3];
     let res = pipeline::run_engine(&lib, &cfg, &sim.samples, demo_path)?;
     let mut set = OutputSet::new();

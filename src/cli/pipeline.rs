@@ -515,7 +515,8 @@ pub fn feature_table(model: &ModelReport) -> String {
 }
 
 /// The summary `run` prints.
-pub fn summary(model: &ModelReport, demo: &Path) -> String {
+pub fn summary(res: &RunOutput, demo: &Path) -> String {
+    let model = &res.model;
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -524,6 +525,9 @@ pub fn summary(model: &ModelReport, demo: &Path) -> String {
         model.samples,
         model.library
     );
+    if let Some(note) = rate_note(res) {
+        let _ = writeln!(s, "{note}");
+    }
     let _ = writeln!(s, "contact formations:");
     s.push_str(&segment_table(model));
     let count = |w: &str| model.decisions.iter().filter(|d| d.what == w).count();
@@ -540,6 +544,21 @@ pub fn summary(model: &ModelReport, demo: &Path) -> String {
     );
     s.push_str(&feature_table(model));
     s
+}
+
+/// What a demonstration faster than the library's reference rate changed in the
+/// settings ([`EngineConfig::at_rate`]); `None` at or below that rate.
+pub fn rate_note(res: &RunOutput) -> Option<String> {
+    let rate = res.rate_hz?;
+    let cfg = &res.settings;
+    (rate > cfg.reference_rate_hz * (1.0 + 1e-6)).then(|| {
+        format!(
+            "sampled at {rate:.4} Hz, faster than the {} Hz the library's settings are for: \
+             evidence weighed per second as at {} Hz (likelihood power {:.4}), SNIS tail \
+             probability {:.3e}",
+            cfg.reference_rate_hz, cfg.reference_rate_hz, cfg.likelihood_tempering, cfg.snis_alpha,
+        )
+    })
 }
 
 /// `polyfeat run`.
@@ -597,7 +616,7 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
     )?;
     let written: Vec<String> = set.paths().map(|p| p.display().to_string()).collect();
     set.commit()?;
-    let text = summary(&res.model, &a.demo);
+    let text = summary(&res, &a.demo);
     let stdio = |e: std::io::Error| IoError::Write {
         path: "<stdout>".into(),
         source: e,

@@ -31,6 +31,21 @@ pub struct SimulateArgs {
     /// in N, N·m, m, rad (as `run --sensor-noise`).
     #[arg(long, value_name = "F,T,P,O", value_parser = super::pipeline::parse_sensor_noise)]
     pub sensor_noise: Option<sim::Noise>,
+    /// Sample the scenario at this rate (Hz) instead of its own: the same motion in
+    /// time, more or fewer samples.
+    #[arg(long, value_name = "HZ", value_parser = parse_rate)]
+    pub rate: Option<f64>,
+}
+
+/// `--rate`: a positive, finite number of Hz.
+fn parse_rate(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!(
+            "the sampling rate must be a positive number of Hz, found {x}"
+        )),
+        Err(_) => Err(format!("the sampling rate `{s}` is not a number of Hz")),
+    }
 }
 
 /// Simulate a built-in scenario by name.
@@ -38,27 +53,35 @@ pub fn simulate_named(
     name: &str,
     seed: u64,
     noise: Option<&sim::Noise>,
+    rate_hz: Option<f64>,
 ) -> Result<Simulation, CommandError> {
     let mut sc = sim::scenario(name).ok_or_else(|| CommandError::UnknownScenario {
         name: name.to_string(),
         suggestion: crate::diag::did_you_mean(name, sim::scenario_names().iter().copied()),
     })?;
+    let sim_error = |source| CommandError::Sim {
+        scenario: name.to_string(),
+        source,
+    };
     if let Some(n) = noise {
         sc = sc.with_noise(*n);
     }
-    sim::simulate(&sc, seed).map_err(|source| CommandError::Sim {
-        scenario: name.to_string(),
-        source,
-    })
+    if let Some(r) = rate_hz {
+        sc = sc.at_rate(r).map_err(sim_error)?;
+    }
+    sim::simulate(&sc, seed).map_err(sim_error)
 }
 
 /// The comment lines written above the CSV header.
-pub fn csv_comments(name: &str, seed: u64) -> Vec<String> {
-    let description = sim::scenario(name)
-        .map(|s| s.description)
-        .unwrap_or_default();
+pub fn csv_comments(name: &str, seed: u64, rate_hz: f64) -> Vec<String> {
+    let sc = sim::scenario(name);
+    let rate = match &sc {
+        Some(s) if s.rate_hz != rate_hz => format!(" --rate {rate_hz}"),
+        _ => String::new(),
+    };
+    let description = sc.map(|s| s.description).unwrap_or_default();
     vec![
-        format!("polyfeat simulate --scenario {name} --seed {seed}"),
+        format!("polyfeat simulate --scenario {name} --seed {seed}{rate}"),
         description,
         "SI units; pose x_w = R x_g + t, quaternion w-first; wrench exerted by the environment on the object, in {g}, about the gripper origin".to_string(),
     ]
@@ -84,7 +107,11 @@ pub fn write_simulation(
         }
         None => None,
     };
-    io::write_demonstration(csv, &sim.samples, &csv_comments(name, seed))?;
+    io::write_demonstration(
+        csv,
+        &sim.samples,
+        &csv_comments(name, seed, sim.truth.rate_hz),
+    )?;
     if let Some((p, s)) = truth_doc {
         io::atomic_write(p, s.as_bytes())?;
     }
@@ -131,7 +158,7 @@ fn run_inner(a: &SimulateArgs, out: &mut dyn Write) -> Result<(), CommandError> 
     if let Some(t) = &a.truth {
         output::check_writable(t)?;
     }
-    let sim = simulate_named(name, a.seed, a.sensor_noise.as_ref())?;
+    let sim = simulate_named(name, a.seed, a.sensor_noise.as_ref(), a.rate)?;
     write_simulation(&sim, name, a.seed, csv, a.truth.as_deref())?;
     let contacts = sim.truth.contact_segments().count();
     writeln!(

@@ -181,6 +181,10 @@ pub struct EngineConfig {
     pub vertex_prior_support: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
+    /// Sampling rate (Hz) the statistical settings and V-A's noise factors are set
+    /// for (the library's `stats.rate_hz`; the paper's 10 Hz). [`run`] folds a faster
+    /// demonstration back to it ([`EngineConfig::at_rate`]).
+    pub reference_rate_hz: f64,
 }
 
 impl Default for EngineConfig {
@@ -209,6 +213,7 @@ impl Default for EngineConfig {
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             projection: ProjectionConfig::default(),
+            reference_rate_hz: 10.0,
         }
     }
 }
@@ -230,7 +235,42 @@ impl EngineConfig {
             transient_window: s.transient_window,
             transient_boundary: s.transient_boundary,
             decision_window: s.evidence_window.max(s.snis_window),
+            reference_rate_hz: s.rate_hz,
             ..EngineConfig::default()
+        }
+    }
+
+    /// The settings for a demonstration sampled at `rate_hz`, when that is faster than
+    /// [`EngineConfig::reference_rate_hz`] (`r = reference / rate < 1`); at or below the
+    /// reference rate (or for a rate that is not a positive number) they are unchanged.
+    /// The model errors V-A's factors stand for (friction, linearisation) are coherent
+    /// over seconds, so the samples a faster sensor adds carry no independent evidence
+    /// about them. Two settings are therefore kept per second rather than per sample:
+    /// - the evidence (eqs. 25–29): the likelihood's power `τ` is multiplied by `r`, so a
+    ///   second of data weighs in the Bayes factors what it weighs at the reference rate;
+    /// - the SNIS tail probability (eq. 23) is multiplied by `r`: the same false alarms
+    ///   per second, where a faster sensor runs more tests.
+    ///
+    /// The SNIS window `m` and the transient window `n_c` stay in samples (the
+    /// per-sample tests of the paper); the decision window is already in seconds
+    /// ([`EngineConfig::decision_seconds`]). Measured on `cube_in_corner` resampled to
+    /// 50 and 100 Hz (`Scenario::at_rate`; seeds 4–11, impacts as long in time or as
+    /// long in samples as at 10 Hz, 32 runs): unchanged settings gave a spurious CF
+    /// change on 18 runs and the paper's parameter counts on 17; these on 4 and 28. A
+    /// transient window as long in time (`n_c / r` samples, or `n_c` wrenches `1 / r`
+    /// apart) gave 5 and 4 spurious runs and delayed the detections on `tilted_box`
+    /// (25 Hz): 42–50 instead of 71 of 80 within 6 samples after their transient.
+    pub fn at_rate(&self, rate_hz: f64) -> EngineConfig {
+        let r = self.reference_rate_hz / rate_hz;
+        // A rate within round-off of the reference (a median interval of 0.1 s read
+        // from a file) is the reference.
+        if !(r.is_finite() && r > 0.0 && r < 1.0 - 1e-6) {
+            return *self;
+        }
+        EngineConfig {
+            likelihood_tempering: self.likelihood_tempering * r,
+            snis_alpha: self.snis_alpha * r,
+            ..*self
         }
     }
 
@@ -1330,17 +1370,25 @@ impl<'a> Engine<'a> {
 /// How many samples of `samples` span `seconds`, at their median sampling interval
 /// (0 when the interval is not positive or there are fewer than two samples).
 fn samples_in(seconds: f64, samples: &[Sample]) -> usize {
-    let mut dt: Vec<f64> = samples.windows(2).map(|w| w[1].t - w[0].t).collect();
-    if dt.is_empty() || seconds.is_nan() || seconds <= 0.0 {
+    if seconds.is_nan() || seconds <= 0.0 {
         return 0;
+    }
+    match median_rate(samples) {
+        Some(rate) => (seconds * rate).round().min(1e9) as usize,
+        None => 0,
+    }
+}
+
+/// The demonstration's sampling rate (Hz): one over its median sampling interval;
+/// `None` for fewer than two samples or intervals that are not positive.
+pub fn median_rate(samples: &[Sample]) -> Option<f64> {
+    let mut dt: Vec<f64> = samples.windows(2).map(|w| w[1].t - w[0].t).collect();
+    if dt.is_empty() {
+        return None;
     }
     dt.sort_by(f64::total_cmp);
     let med = dt[dt.len() / 2];
-    if med > 0.0 && med.is_finite() {
-        (seconds / med).round().min(1e9) as usize
-    } else {
-        0
-    }
+    (med > 0.0 && med.is_finite()).then(|| 1.0 / med)
 }
 
 /// Feature ids of roles: keys mapped through the merges (transitively).
@@ -1433,6 +1481,10 @@ pub fn run(
         return Err(EngineError::Empty);
     }
     check_layout(lib)?;
+    let cfg = &match median_rate(samples) {
+        Some(rate) => cfg.at_rate(rate),
+        None => *cfg,
+    };
     let decision_window = cfg
         .decision_window
         .max(samples_in(cfg.decision_seconds, samples));
@@ -1716,6 +1768,8 @@ pub fn run(
         model,
         decomposition,
         trace,
+        rate_hz: median_rate(samples),
+        settings: *cfg,
     })
 }
 

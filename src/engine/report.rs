@@ -210,6 +210,12 @@ pub struct RunOutput {
     pub decomposition: Vec<DecompositionRow>,
     /// Per-sample trace (trace.csv).
     pub trace: Vec<TraceRow>,
+    /// The demonstration's sampling rate (Hz, from its median interval).
+    pub rate_hz: Option<f64>,
+    /// The settings the run used: the configuration given, folded back to its
+    /// reference rate for a faster demonstration
+    /// ([`EngineConfig::at_rate`](crate::engine::EngineConfig::at_rate)).
+    pub settings: crate::engine::EngineConfig,
 }
 
 /// How much the measured wrench scatters in a free-space segment: there it is the

@@ -450,6 +450,8 @@ pub struct Stats {
     pub bayes_log_threshold: f64,
     /// Samples of evidence before a decision.
     pub evidence_window: usize,
+    /// Sampling rate (Hz) these settings (and the noise factors) are set for.
+    pub rate_hz: f64,
 }
 
 impl Default for Stats {
@@ -461,6 +463,7 @@ impl Default for Stats {
             transient_boundary: 0.60,
             bayes_log_threshold: std::f64::consts::LN_10,
             evidence_window: 20,
+            rate_hz: 10.0,
         }
     }
 }
@@ -1630,6 +1633,19 @@ fn resolve_stats(r: &mut Resolver) -> Stats {
         Some(x) => x,
         None => d.bayes_log_threshold,
     };
+    let rate_hz = match s.rate_hz {
+        Some(x) if !(x.is_finite() && x > 0.0) => {
+            r.errs.push(LibraryError::BadSetting {
+                field: "rate_hz",
+                value: x,
+                reason: "must be a positive sampling rate in Hz",
+                span: locate_field_value(&r.src.text, "rate_hz"),
+            });
+            d.rate_hz
+        }
+        Some(x) => x,
+        None => d.rate_hz,
+    };
     Stats {
         snis_window,
         snis_boundary,
@@ -1637,6 +1653,7 @@ fn resolve_stats(r: &mut Resolver) -> Stats {
         transient_boundary,
         bayes_log_threshold,
         evidence_window,
+        rate_hz,
     }
 }
 

@@ -286,4 +286,8 @@ pub struct StatsDecl {
     /// Samples of evidence accumulated before a decision (default 20).
     #[serde(default)]
     pub evidence_window: Option<usize>,
+    /// Sampling rate (Hz) the windows, boundaries and noise factors are set for
+    /// (default 10, the paper's). A faster demonstration is folded back to it.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
 }

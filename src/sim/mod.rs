@@ -312,6 +312,42 @@ impl Scenario {
         self
     }
 
+    /// The same scenario sampled at `rate_hz`: the same motion, forces and impacts in
+    /// time. Every boundary of the script (a step's start, the end of its transient)
+    /// moves to the nearest sample at the new rate, so the timing does not drift over
+    /// the steps; a part that had samples keeps at least one. An error for a rate that
+    /// is not a positive number.
+    pub fn at_rate(mut self, rate_hz: f64) -> Result<Self, SimError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(SimError::InvalidRate { rate_hz });
+        }
+        let f = rate_hz / self.rate_hz;
+        // Old and new cumulative sample positions.
+        let (mut old, mut new) = (0usize, 0usize);
+        let mut to = |n: usize| -> usize {
+            old += n;
+            let at = ((old as f64 * f).round() as usize).max(new + usize::from(n > 0));
+            let len = at - new;
+            new = at;
+            len
+        };
+        for st in &mut self.script {
+            match st {
+                Step::Free {
+                    transient, samples, ..
+                }
+                | Step::Contact {
+                    transient, samples, ..
+                } => {
+                    *transient = to(*transient);
+                    *samples = to(*samples);
+                }
+            }
+        }
+        self.rate_hz = rate_hz;
+        Ok(self)
+    }
+
     /// The same scenario with another friction coefficient.
     pub fn with_friction(mut self, mu: f64) -> Self {
         self.friction = mu;

@@ -1,0 +1,138 @@
+//! Demonstrations sampled faster than the rate the library's settings are for
+//! (`stats.rate_hz`, the paper's 10 Hz): `EngineConfig::at_rate` keeps the evidence and
+//! the SNIS false alarms per second, and `Scenario::at_rate` resamples a built-in
+//! scenario (the same motion in time).
+
+use polyfeat::compare::transitions_seen;
+use polyfeat::compile::load_library;
+use polyfeat::engine::report::SegmentKind;
+use polyfeat::engine::{median_rate, run, EngineConfig};
+use polyfeat::library::LoadOptions;
+use polyfeat::sim::{scenario, simulate};
+use std::path::Path;
+
+fn shipped() -> polyfeat::compile::CompiledLibrary {
+    load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("the shipped library loads")
+}
+
+/// Closed form: at the reference rate (also read back from a file's round-off) and
+/// below it nothing changes; at ten times the rate the likelihood's power and the SNIS
+/// tail probability are a tenth, and nothing else changes.
+#[test]
+fn settings_are_folded_back_to_the_reference_rate() {
+    let lib = shipped();
+    let cfg = EngineConfig::from_library(&lib);
+    assert_eq!(cfg.reference_rate_hz, 10.0, "the library declares 10 Hz");
+    for rate in [10.0, 1.0 / 0.099_999_999_999, 5.0, 0.5, f64::NAN, -3.0, 0.0] {
+        assert_eq!(cfg.at_rate(rate), cfg, "{rate} Hz");
+    }
+    let fast = cfg.at_rate(100.0);
+    assert!((fast.likelihood_tempering - 0.1 * cfg.likelihood_tempering).abs() < 1e-15);
+    assert!((fast.snis_alpha - 0.1 * cfg.snis_alpha).abs() < 1e-15);
+    let rest = EngineConfig {
+        likelihood_tempering: cfg.likelihood_tempering,
+        snis_alpha: cfg.snis_alpha,
+        ..fast
+    };
+    assert_eq!(rest, cfg, "only the two per-second settings change");
+}
+
+/// `Scenario::at_rate`: the same script in time. Every truth segment starts at the
+/// same time within one sample, the simulator's own checks hold (contacts exact), and
+/// the demonstration's median rate is the one asked for.
+#[test]
+fn a_resampled_scenario_keeps_its_timing() {
+    let base = scenario("cube_in_corner").unwrap();
+    let slow = simulate(&base, 2).unwrap();
+    let mut checked = 0;
+    for rate in [5.0, 25.0, 50.0] {
+        let sc = base.clone().at_rate(rate).unwrap();
+        assert_eq!(sc.rate_hz, rate);
+        let fast = simulate(&sc, 2).unwrap();
+        assert_eq!(fast.truth.segments.len(), slow.truth.segments.len());
+        for (a, b) in slow.truth.segments.iter().zip(&fast.truth.segments) {
+            assert_eq!(a.contacts, b.contacts);
+            let (ta, tb) = (a.start as f64 / base.rate_hz, b.start as f64 / rate);
+            assert!(
+                (ta - tb).abs() <= 1.0 / rate.min(base.rate_hz),
+                "{rate} Hz: segment at {ta} s starts at {tb} s"
+            );
+        }
+        let r = median_rate(&fast.samples).unwrap();
+        assert!((r - rate).abs() < 1e-6 * rate, "median rate {r}");
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+    assert!(base.clone().at_rate(0.0).is_err());
+    assert!(base.at_rate(f64::INFINITY).is_err());
+}
+
+/// One run at `rate`: (the first four contact formations recognised carry the paper's
+/// parameter counts 7, 8, 10, 15; the gains into CF1–CF3 are recognised within 1 s
+/// after their transients; the spurious CF changes).
+fn outcome(cfg: &EngineConfig, seed: u64, rate: f64) -> (bool, bool, usize) {
+    let lib = shipped();
+    let sc = scenario("cube_in_corner").unwrap().at_rate(rate).unwrap();
+    let sim = simulate(&sc, seed).unwrap();
+    let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+    let seen = transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+    let mut counts: Vec<usize> = Vec::new();
+    let mut last: Option<&str> = None;
+    for s in out
+        .model
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Contact)
+    {
+        if last != Some(s.formation.as_str()) {
+            counts.push(s.parameters);
+        }
+        last = Some(s.formation.as_str());
+    }
+    let paper = counts.len() >= 4 && counts[..4] == [7, 8, 10, 15];
+    let within = rate as usize;
+    let in_time = seen.transitions.len() >= 3
+        && seen.transitions[..3]
+            .iter()
+            .all(|&(t, hit)| hit.is_some_and(|h| h <= sim.truth.settled(t) + within));
+    (paper, in_time, seen.spurious.len())
+}
+
+/// The cube at 50 Hz (five times the paper's rate, 21 620 samples), seeds 0–7.
+/// Folded back to 10 Hz: the paper's parameter counts for CF1–CF4 on every run, the
+/// gains into CF1–CF3 recognised within 1 s after their transients, and a spurious CF
+/// change on at most one run. Judged per sample (the library's settings taken as set
+/// for 50 Hz), the coherent friction misfit of five times the samples buys unreduced
+/// models: the paper's counts are missed on at least two runs (measured: four).
+#[test]
+fn a_faster_demonstration_is_recognised_as_at_the_papers_rate() {
+    let lib = shipped();
+    let folded = EngineConfig::from_library(&lib);
+    let per_sample = EngineConfig {
+        reference_rate_hz: 50.0,
+        ..folded
+    };
+    let rate = 50.0;
+    let (mut paper, mut in_time, mut spurious_runs, mut paper_per_sample, mut runs) =
+        (0, 0, 0, 0, 0);
+    for seed in 0..8 {
+        let (p, t, s) = outcome(&folded, seed, rate);
+        paper += usize::from(p);
+        in_time += usize::from(t);
+        spurious_runs += usize::from(s > 0);
+        paper_per_sample += usize::from(outcome(&per_sample, seed, rate).0);
+        runs += 1;
+    }
+    assert_eq!(runs, 8);
+    assert_eq!(paper, runs, "paper's counts on {paper} of {runs} runs");
+    assert_eq!(in_time, runs, "CF1–CF3 in time on {in_time} of {runs} runs");
+    assert!(
+        spurious_runs <= 1,
+        "{spurious_runs} runs with a spurious CF change"
+    );
+    assert!(
+        paper_per_sample + 2 <= runs,
+        "per-sample settings: paper's counts on {paper_per_sample} of {runs} runs"
+    );
+}
