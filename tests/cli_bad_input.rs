@@ -401,8 +401,8 @@ fn simulate_rate_is_validated() {
     }
 }
 
-/// `--sensor-noise` takes four positive standard deviations; anything else is refused
-/// before any work, naming the option and the value.
+/// `--sensor-noise` takes four positive standard deviations, `auto` or `paper`;
+/// anything else is refused before any work, naming the option and the value.
 #[test]
 fn sensor_noise_option_is_validated() {
     for (value, needle) in [
@@ -419,8 +419,20 @@ fn sensor_noise_option_is_validated() {
         let (dir, out) = run_text(&good(), &["--sensor-noise", value]);
         assert_rejected(dir.path(), &out, &["--sensor-noise", needle], &["demo.csv"]);
     }
-    // A valid value is accepted.
-    let (dir, out) = run_text(&good(), &["--sensor-noise", "0.2,0.02,2e-4,1e-3"]);
-    assert_eq!(out.code, 0, "stderr:\n{}", out.stderr);
-    assert!(dir.path().join("model.json").exists());
+    let (dir, out) = run_text(&good(), &["--sensor-noise", "noisy"]);
+    assert_rejected(
+        dir.path(),
+        &out,
+        &[
+            "--sensor-noise",
+            "or `auto` (read off the demonstration) or `paper`",
+        ],
+        &["demo.csv"],
+    );
+    // Valid values are accepted.
+    for value in ["0.2,0.02,2e-4,1e-3", "auto", "paper"] {
+        let (dir, out) = run_text(&good(), &["--sensor-noise", value]);
+        assert_eq!(out.code, 0, "{value}: stderr:\n{}", out.stderr);
+        assert!(dir.path().join("model.json").exists());
+    }
 }

@@ -307,8 +307,9 @@ fn simulate_with_a_sensor_noise_writes_that_noise() {
 }
 
 /// `run` warns when the free-space wrench (the sensor's noise alone) scatters far
-/// more than the sensor noise it assumes, and names the option; not when told, and
-/// not on the paper's sensor.
+/// more than the sensor noise it assumes (`--sensor-noise paper` on a noisier
+/// sensor), and names the option; not when told, not on the paper's sensor, and not by
+/// default, where it reads the noise off the demonstration and says so.
 #[test]
 fn run_warns_of_a_sensor_noisier_than_assumed() {
     let dir = tmp();
@@ -323,7 +324,17 @@ fn run_warns_of_a_sensor_noisier_than_assumed() {
         let out = polyfeat(dir.path(), &args);
         assert_eq!(out.code, 0, "{}", out.stderr);
     }
-    let untold = polyfeat(dir.path(), &["run", "noisy.csv"]);
+    let auto = polyfeat(dir.path(), &["run", "noisy.csv"]);
+    assert_eq!(auto.code, 0, "{}", auto.stderr);
+    assert!(!auto.stderr.contains("in free space"), "{}", auto.stderr);
+    assert!(
+        auto.stdout
+            .contains("sensor noise read off the demonstration (fourth differences): force 1.")
+            && auto.stdout.contains("used (over 2× the paper's sensor)"),
+        "{}",
+        auto.stdout
+    );
+    let untold = polyfeat(dir.path(), &["run", "noisy.csv", "--sensor-noise", "paper"]);
     assert_eq!(untold.code, 0, "{}", untold.stderr);
     assert!(
         untold.stderr.contains("warning: noisy.csv: in free space")
@@ -337,6 +348,13 @@ fn run_warns_of_a_sensor_noisier_than_assumed() {
     let paper = polyfeat(dir.path(), &["run", "paper.csv"]);
     assert_eq!(paper.code, 0, "{}", paper.stderr);
     assert!(!paper.stderr.contains("in free space"), "{}", paper.stderr);
+    assert!(
+        paper
+            .stdout
+            .contains("within 2× of the paper's sensor, which is used"),
+        "{}",
+        paper.stdout
+    );
 }
 
 /// `simulate --rate` writes the scenario at that rate (the CSV's first comment line

@@ -10,6 +10,7 @@
 
 use nalgebra::Matrix6;
 use polyfeat::compile::load_library;
+use polyfeat::engine::noise::{assumed_noise, estimate_sensor_noise};
 use polyfeat::engine::{run, EngineConfig};
 use polyfeat::filter::NoiseModel;
 use polyfeat::library::LoadOptions;
@@ -112,4 +113,174 @@ fn the_free_space_scatter_is_the_sensor_noise() {
         checked += 1;
     }
     assert_eq!(checked, 2);
+}
+
+/// The fourth-difference estimate (`engine::noise`), closed form: white noise of a
+/// known σ on a cubic trend (which the fourth difference removes exactly) reads back
+/// σ within the median's spread over 5 000 windows (4 %) on every axis of all four
+/// quantities; fewer than 20 windows give no estimate.
+#[test]
+fn the_fourth_difference_estimate_of_white_noise_on_a_cubic_trend() {
+    use nalgebra::{Matrix3, Vector3, Vector6};
+    use polyfeat::geometry::{exp_so3, Pose, Sample};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let want = Noise {
+        force: 0.7,
+        torque: 0.03,
+        position: 2e-4,
+        orientation: 1e-3,
+    };
+    let n = |s: f64| Normal::new(0.0, s).unwrap();
+    let cubic = |t: f64, a: f64| a * (0.3 + 0.2 * t - 0.05 * t * t + 0.004 * t * t * t);
+    let samples: Vec<Sample> = (0..5004)
+        .map(|k| {
+            let t = k as f64 * 0.01;
+            let mut g = |s: f64| n(s).sample(&mut rng);
+            let r0: Matrix3<f64> = exp_so3(&Vector3::new(cubic(t, 0.5), cubic(t, -0.3), 0.2));
+            let dr = Vector3::new(
+                g(want.orientation),
+                g(want.orientation),
+                g(want.orientation),
+            );
+            Sample {
+                t,
+                pose: Pose {
+                    r: r0 * exp_so3(&dr),
+                    t: Vector3::new(
+                        cubic(t, 0.4) + g(want.position),
+                        cubic(t, -0.2) + g(want.position),
+                        cubic(t, 0.1) + g(want.position),
+                    ),
+                },
+                wrench: Vector6::new(
+                    cubic(t, 20.0) + g(want.force),
+                    cubic(t, -5.0) + g(want.force),
+                    g(want.force),
+                    cubic(t, 1.0) + g(want.torque),
+                    g(want.torque),
+                    cubic(t, -2.0) + g(want.torque),
+                ),
+            }
+        })
+        .collect();
+    let e = estimate_sensor_noise(&samples).expect("an estimate");
+    assert_eq!(e.windows, 5000);
+    for (got, truth, what) in [
+        (e.noise.force, want.force, "force"),
+        (e.noise.torque, want.torque, "torque"),
+        (e.noise.position, want.position, "position"),
+        (e.noise.orientation, want.orientation, "orientation"),
+    ] {
+        assert!(
+            (got / truth - 1.0).abs() < 0.04,
+            "{what}: {got} for {truth}"
+        );
+    }
+    assert!(estimate_sensor_noise(&samples[..23]).is_none());
+    assert!(estimate_sensor_noise(&samples[..24]).is_some());
+}
+
+/// The estimate on the simulator's demonstrations, whose motion and forces are those
+/// of a demonstration (contacts, friction, impacts): every scenario at 5, 10 and 25 Hz
+/// and one and ten times the paper's noise reads the pose noise back within
+/// [0.95, 1.25] of the truth and the wrench noise within [0.95, 2] (motion adds to the
+/// noise, and more so at a lower rate: `tilted_box` at 5 Hz reads 1.9 times the force
+/// noise, which the filter's fifty-fold wrench model error dwarfs); `assumed_noise`
+/// then keeps the paper's sensor at one times and takes the estimate at ten times.
+#[test]
+fn the_sensor_noise_is_read_off_simulated_demonstrations() {
+    let mut checked = 0;
+    for name in polyfeat::sim::scenario_names() {
+        for rate in [5.0, 10.0, 25.0] {
+            for k in [1.0, 10.0] {
+                let truth = Noise {
+                    force: 0.1 * k,
+                    torque: 0.01 * k,
+                    position: 1e-4 * k,
+                    orientation: 5e-4 * k,
+                };
+                let sc = scenario(name)
+                    .unwrap()
+                    .with_noise(truth)
+                    .at_rate(rate)
+                    .unwrap();
+                let sim = simulate(&sc, 3).unwrap();
+                let e = estimate_sensor_noise(&sim.samples)
+                    .expect("an estimate")
+                    .noise;
+                let ratios = [
+                    (e.position / truth.position, 1.25),
+                    (e.orientation / truth.orientation, 1.25),
+                    (e.force / truth.force, 2.0),
+                    (e.torque / truth.torque, 2.0),
+                ];
+                for (r, hi) in ratios {
+                    assert!(
+                        (0.95..=hi).contains(&r),
+                        "{name} at {rate} Hz, {k}× the noise: ratio {r}"
+                    );
+                }
+                let (used, taken) = assumed_noise(&e, &Noise::default(), 2.0);
+                if k == 1.0 {
+                    assert_eq!(used, Noise::default(), "{name} {rate} Hz");
+                    assert_eq!(taken, [false; 4]);
+                } else {
+                    assert_eq!(used, e, "{name} {rate} Hz");
+                    assert_eq!(taken, [true; 4]);
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked >= 18, "{checked} cases");
+}
+
+/// Untold, the pipeline reads a noisier sensor off the demonstration: on the cube at
+/// ten times the paper's noise (seeds 0–4, as above) it recognises the sequence as
+/// well as when told (measured: 18 and 16 of 25 gains within 20 samples after their
+/// transients, 2 and 4 spurious CF changes), where the paper's sensor assumed gives
+/// 127 spurious changes.
+#[test]
+fn a_noisier_sensor_read_off_the_demonstration_keeps_the_sequence() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let noise = Noise {
+        force: 1.0,
+        torque: 0.1,
+        position: 1e-3,
+        orientation: 5e-3,
+    };
+    let (mut spurious, mut matched, mut total) = (0, 0, 0);
+    for seed in 0..5 {
+        let sim = simulate(&scenario("cube_in_corner").unwrap().with_noise(noise), seed).unwrap();
+        let e = estimate_sensor_noise(&sim.samples).expect("an estimate");
+        let (used, _) = assumed_noise(&e.noise, &Noise::default(), 2.0);
+        let mut cfg = EngineConfig::from_library(&lib);
+        cfg.sensor_noise = used.model();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let changes: Vec<usize> = out
+            .model
+            .decisions
+            .iter()
+            .filter(|d| d.what == "transition")
+            .map(|d| d.sample)
+            .collect();
+        let truth = sim.truth.transitions();
+        spurious += changes.len().saturating_sub(truth.len());
+        for &t in &truth {
+            let settled = sim.truth.settled(t);
+            if changes
+                .iter()
+                .any(|&g| g + cfg.snis_window >= t && g <= settled + 20)
+            {
+                matched += 1;
+            }
+        }
+        total += truth.len();
+    }
+    assert_eq!(total, 25);
+    assert!(spurious <= 5, "{spurious} spurious CF changes over 5 seeds");
+    assert!(matched >= 15, "{matched} of {total} transitions matched");
 }

@@ -56,11 +56,99 @@ pub struct RunArgs {
     /// Write the consistency trace (NIS, SNIS, transient statistic) here.
     #[arg(long, value_name = "TRACE.csv")]
     pub trace: Option<PathBuf>,
-    /// Standard deviations of the sensor's noise, `FORCE,TORQUE,POSITION,ORIENTATION`
-    /// in N, N·m, m, rad (default the paper's: 0.1,0.01,1e-4,5e-4). The filter adds
-    /// to it the model errors of the library's noise factors.
-    #[arg(long, value_name = "F,T,P,O", value_parser = parse_sensor_noise)]
-    pub sensor_noise: Option<crate::sim::Noise>,
+    /// The sensor's noise: `auto` (default: read off the demonstration, taken where it
+    /// is more than twice the paper's sensor), `paper` (0.1,0.01,1e-4,5e-4), or the
+    /// standard deviations `FORCE,TORQUE,POSITION,ORIENTATION` in N, N·m, m, rad. The
+    /// filter adds to it the model errors of the library's noise factors.
+    #[arg(long, value_name = "auto|paper|F,T,P,O", default_value = "auto", value_parser = parse_sensor_noise_arg)]
+    pub sensor_noise: SensorNoiseArg,
+}
+
+/// `run --sensor-noise`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SensorNoiseArg {
+    /// Read off the demonstration ([`engine::noise`]).
+    Auto,
+    /// The paper's sensor (V-A).
+    Paper,
+    /// As given.
+    Given(crate::sim::Noise),
+}
+
+/// An estimate more than this many times the paper's sensor is taken by
+/// `--sensor-noise auto` ([`engine::noise::assumed_noise`]).
+pub const AUTO_NOISE_FACTOR: f64 = 2.0;
+
+/// `auto`, `paper`, or [`parse_sensor_noise`]'s four numbers.
+pub fn parse_sensor_noise_arg(s: &str) -> Result<SensorNoiseArg, String> {
+    match s.trim() {
+        "auto" => Ok(SensorNoiseArg::Auto),
+        "paper" => Ok(SensorNoiseArg::Paper),
+        other => parse_sensor_noise(other)
+            .map(SensorNoiseArg::Given)
+            .map_err(|e| format!("{e}; or `auto` (read off the demonstration) or `paper`")),
+    }
+}
+
+/// The sensor noise `run` assumes, and the line of the summary that says where it
+/// comes from.
+pub fn resolve_sensor_noise(
+    arg: SensorNoiseArg,
+    samples: &[Sample],
+) -> (crate::sim::Noise, String) {
+    let paper = crate::sim::Noise::default();
+    let show = |n: &crate::sim::Noise| {
+        format!(
+            "force {:.3} N, torque {:.4} N·m, position {:.3} mm, orientation {:.2} mrad",
+            n.force,
+            n.torque,
+            1e3 * n.position,
+            1e3 * n.orientation
+        )
+    };
+    match arg {
+        SensorNoiseArg::Given(n) => (n, format!("sensor noise (given): {}", show(&n))),
+        SensorNoiseArg::Paper => (paper, format!("sensor noise (the paper's): {}", show(&paper))),
+        SensorNoiseArg::Auto => match engine::noise::estimate_sensor_noise(samples) {
+            None => (
+                paper,
+                format!(
+                    "sensor noise: the paper's ({}); too few samples to read it off the demonstration",
+                    show(&paper)
+                ),
+            ),
+            Some(e) => {
+                let (n, taken) =
+                    engine::noise::assumed_noise(&e.noise, &paper, AUTO_NOISE_FACTOR);
+                let names = ["force", "torque", "position", "orientation"];
+                let took: Vec<&str> = names
+                    .iter()
+                    .zip(taken)
+                    .filter(|(_, t)| *t)
+                    .map(|(n, _)| *n)
+                    .collect();
+                let used = if took.is_empty() {
+                    format!("within {AUTO_NOISE_FACTOR}× of the paper's sensor, which is used")
+                } else if took.len() == names.len() {
+                    format!(
+                        "used (over {AUTO_NOISE_FACTOR}× the paper's sensor); --sensor-noise overrides"
+                    )
+                } else {
+                    format!(
+                        "used for {} (over {AUTO_NOISE_FACTOR}× the paper's), the paper's for the rest; --sensor-noise overrides",
+                        took.join(", ")
+                    )
+                };
+                (
+                    n,
+                    format!(
+                        "sensor noise read off the demonstration (fourth differences): {}; {used}",
+                        show(&e.noise)
+                    ),
+                )
+            }
+        },
+    }
 }
 
 /// `FORCE,TORQUE,POSITION,ORIENTATION`: four positive numbers in N, N·m, m, rad.
@@ -261,7 +349,7 @@ pub fn noise_warning(
     let (rf, rt) = (sc.force / f0, sc.torque / t0);
     (rf > NOISE_WARNING_RATIO || rt > NOISE_WARNING_RATIO).then(|| {
         format!(
-            "warning: {}: in free space (samples {}-{}) the wrench scatters {:.3} N and {:.4} N·m, {:.1}× and {:.1}× the sensor noise assumed ({} N, {} N·m); give the sensor's noise with --sensor-noise FORCE,TORQUE,POSITION,ORIENTATION",
+            "warning: {}: in free space (samples {}-{}) the wrench scatters {:.3} N and {:.4} N·m, {:.1}× and {:.1}× the sensor noise assumed ({} N, {} N·m); give the sensor's noise with --sensor-noise auto (read off the demonstration) or FORCE,TORQUE,POSITION,ORIENTATION",
             demo.display(),
             sc.start,
             sc.end,
@@ -515,7 +603,7 @@ pub fn feature_table(model: &ModelReport) -> String {
 }
 
 /// The summary `run` prints.
-pub fn summary(res: &RunOutput, demo: &Path) -> String {
+pub fn summary(res: &RunOutput, demo: &Path, noise_line: &str) -> String {
     let model = &res.model;
     let mut s = String::new();
     let _ = writeln!(
@@ -525,6 +613,9 @@ pub fn summary(res: &RunOutput, demo: &Path) -> String {
         model.samples,
         model.library
     );
+    if !noise_line.is_empty() {
+        let _ = writeln!(s, "{noise_line}");
+    }
     if let Some(note) = rate_note(res) {
         let _ = writeln!(s, "{note}");
     }
@@ -591,14 +682,13 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
     };
     let lib = load_library(a.library.as_deref())?;
     let mut cfg = EngineConfig::from_library(&lib);
-    if let Some(n) = &a.sensor_noise {
-        cfg.sensor_noise = n.model();
-    }
     let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
     show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {
         path: "<stderr>".into(),
         source: e,
     })?;
+    let (noise, noise_line) = resolve_sensor_noise(a.sensor_noise, &demo.samples);
+    cfg.sensor_noise = noise.model();
     let res = run_engine(&lib, &cfg, &demo.samples, &a.demo)?;
     if let Some(text) = noise_warning(&res.model, &demo.samples, &cfg, &a.demo) {
         writeln!(err, "{text}").map_err(|e| IoError::Write {
@@ -616,7 +706,7 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
     )?;
     let written: Vec<String> = set.paths().map(|p| p.display().to_string()).collect();
     set.commit()?;
-    let text = summary(&res, &a.demo);
+    let text = summary(&res, &a.demo, &noise_line);
     let stdio = |e: std::io::Error| IoError::Write {
         path: "<stdout>".into(),
         source: e,

@@ -39,6 +39,7 @@
 //! The engine never prints; [`run`] returns a [`report::RunOutput`].
 
 pub mod init;
+pub mod noise;
 pub mod report;
 
 use crate::compile::{CompiledHypothesis, CompiledLibrary};
