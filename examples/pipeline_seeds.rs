@@ -19,7 +19,9 @@
 //! median final error and the seeds whose error lies inside the 95 % ellipsoid of the
 //! reported covariance (3 degrees of freedom each). `tilted_box` (25 Hz, an
 //! off-centre box, a tilted floor and a skew wall) is the scenario none of the
-//! engine's settings was chosen on.
+//! engine's settings was chosen on; `cube_rotated_grasp` (the cube held turned 29°
+//! about the gripper's z axis, so the library's box hypotheses along `ex` and `ey` are
+//! false) tests the hypothesis selection where the library's assumptions fail.
 
 use polyfeat::compare::{fig5_rows, mahalanobis2, match_features, transitions_seen};
 use polyfeat::compile::load_library;
@@ -41,7 +43,12 @@ fn main() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads");
     let cfg = EngineConfig::from_library(&lib);
-    for name in ["contact_loss", "cube_in_corner", "tilted_box"] {
+    for name in [
+        "contact_loss",
+        "cube_in_corner",
+        "tilted_box",
+        "cube_rotated_grasp",
+    ] {
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
         // Issue 4's own measure: the transition detected (a `transition` decision, at

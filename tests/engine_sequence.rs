@@ -324,3 +324,45 @@ fn a_new_contact_at_an_old_vertex_does_not_reduce_old_geometry() {
         .fold(f64::INFINITY, f64::min);
     assert!(wall < 1.0, "the wall is {wall}° off");
 }
+
+/// An alarm raised by a wrong early reduction is a false alarm, not a gain. On
+/// `cube_rotated_grasp` (the cube held turned 29° about the gripper's z axis) the first
+/// window of e-f cannot tell an edge "along `ex`" (false here) from the true models,
+/// and the NMSKF, linearised at that reduction's estimate, turns inconsistent a few
+/// dozen samples later; a third contact then explained the misfit. Judged also at the
+/// unreduced model's linearisation (`EngineConfig::false_alarm_unreduced`), seeds 0–7
+/// have spurious CF changes on at most 3 runs and miss at most 8 of the 40 true
+/// transitions (measured: 3 and 6); without it, 6 runs and 15.
+#[test]
+fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    let off = EngineConfig {
+        false_alarm_unreduced: false,
+        ..on
+    };
+    let tally = |cfg: &EngineConfig| {
+        let (mut spurious_runs, mut missed, mut total) = (0, 0, 0);
+        for seed in 0..8 {
+            let sim = simulate(&scenario("cube_rotated_grasp").unwrap(), seed).unwrap();
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            spurious_runs += usize::from(!seen.spurious.is_empty());
+            missed += seen.transitions.iter().filter(|t| t.1.is_none()).count();
+            total += seen.transitions.len();
+        }
+        (spurious_runs, missed, total)
+    };
+    let (s_on, m_on, total) = tally(&on);
+    let (s_off, m_off, _) = tally(&off);
+    assert_eq!(total, 40);
+    assert!(
+        s_on <= 3 && m_on <= 8,
+        "judged unreduced too: {s_on} runs, {m_on} missed"
+    );
+    assert!(
+        s_off > s_on && m_off > m_on,
+        "reduced only: {s_off} runs, {m_off} missed (unreduced too: {s_on}, {m_on})"
+    );
+}

@@ -180,6 +180,18 @@ pub struct EngineConfig {
     /// `wrench_information` 0.3 it changes no decision on the 80 runs of
     /// `pipeline_seeds 40` and stays as a guard.
     pub vertex_prior_support: f64,
+    /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
+    /// model's estimate, and keep the more consistent of the two runs over the window
+    /// (see `decide`). A wrong early reduction makes the wrench equation inconsistent
+    /// at its estimate, and a gained contact would absorb the misfit. On
+    /// `cube_rotated_grasp` (the cube held turned 29° about `ez`, where an edge "along
+    /// `ex`" is false but tied with the true models on the first window of e-f),
+    /// seeds 0–7: spurious CF changes on 3 instead of 6 runs, 6 instead of 15 true
+    /// transitions missed (`tests/engine_sequence.rs`). On the built-in scenarios over
+    /// 40 seeds (`pipeline_seeds 40`): cube 200 instead of 199 transitions found, no
+    /// spurious change (1), the wall's median error 13° (15°); `tilted_box` 2
+    /// spurious changes (3); contact loss unchanged.
+    pub false_alarm_unreduced: bool,
     /// Projection settings.
     pub projection: ProjectionConfig,
     /// Sampling rate (Hz) the statistical settings and V-A's noise factors are set
@@ -213,6 +225,7 @@ impl Default for EngineConfig {
             wrench_information: 0.3,
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
+            false_alarm_unreduced: true,
             projection: ProjectionConfig::default(),
             reference_rate_hz: 10.0,
         }
@@ -1231,6 +1244,28 @@ impl<'a> Engine<'a> {
         Ok(())
     }
 
+    /// Re-linearise the NMSKF at the projection of the CF's models without its
+    /// reduction (the earlier CFs' hypotheses and the primitive model only); no change
+    /// before the CF's first selection.
+    fn relinearise_unreduced(&self, cf: &mut Cf) -> Result<(), FilterError> {
+        if cf.nmskf.n_contacts() == 0 || !cf.decided {
+            return Ok(());
+        }
+        let post = cf.nmskf.posterior();
+        let info = weighted_information(&self.cfg, &post)?;
+        let (mut all, mut merges, mut created) = self.base_overlay(cf);
+        if let Some(sel) = cf.primitive.as_ref() {
+            if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
+                all.push(inst);
+            }
+        }
+        let cons: Vec<&Instance> = all.iter().collect();
+        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None) {
+            self.relinearise(cf, &p);
+        }
+        Ok(())
+    }
+
     /// The constraint sets of the selected models: the base (earlier CFs), then the
     /// primitive model and the reduction in force.
     fn selected_instances(&self, cf: &Cf) -> Vec<Instance> {
@@ -1887,9 +1922,30 @@ fn decide(
             }
         }
     };
+    // The same CF is judged on its contacts, not on its reduction: its NMSKF is
+    // linearised at the selected (reduced) model's estimate, and a wrong early
+    // reduction (decided on a window that could not tell them apart, e.g. an edge
+    // along the wrong gripper axis) makes the wrench equation inconsistent there,
+    // which a gained contact then absorbs. The window also runs linearised at the
+    // unreduced model's estimate, and the same CF is the more consistent of the two
+    // (where the reduction is right, its estimate is the better point: it pins what
+    // the data leave loose, which matters with a noisy sensor).
+    let alternative = eng.cfg.false_alarm_unreduced;
+    if alternative {
+        let mut unreduced = Candidate::same_cf(snap.clone(), counters.clone());
+        eng.relinearise_unreduced(&mut unreduced.cf)?;
+        cands.push(unreduced);
+    }
     {
         use rayon::prelude::*;
         cands.par_iter_mut().for_each(run_buffer);
+    }
+    if alternative {
+        if let Some(unreduced) = cands.pop() {
+            if unreduced.stat < cands[0].stat {
+                cands[0] = unreduced;
+            }
+        }
     }
     // Gains: a second pass over the window from the snapshot, with the new contact's
     // prior mean and every linearisation point at the first pass' IEKF estimate, so

@@ -1,11 +1,16 @@
-//! Built-in scenarios: the paper's cube in a corner (V, Fig. 5), a contact-loss variant
-//! and a tilted box for generality.
+//! Built-in scenarios: the paper's cube in a corner (V, Fig. 5), a contact-loss variant,
+//! a tilted box and the cube grasped at an angle, for generality.
 
 use super::*;
 use crate::geometry::{exp_so3, Plane};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-const NAMES: &[&str] = &["cube_in_corner", "contact_loss", "tilted_box"];
+const NAMES: &[&str] = &[
+    "cube_in_corner",
+    "contact_loss",
+    "tilted_box",
+    "cube_rotated_grasp",
+];
 
 /// Names of the built-in scenarios.
 pub fn scenario_names() -> &'static [&'static str] {
@@ -18,8 +23,35 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         "cube_in_corner" => Some(cube_in_corner()),
         "contact_loss" => Some(contact_loss()),
         "tilted_box" => Some(tilted_box()),
+        "cube_rotated_grasp" => Some(cube_rotated_grasp()),
         _ => None,
     }
+}
+
+/// `cube_in_corner` with the cube held turned by 0.5 rad (29°) about the gripper's z
+/// axis: the same motion, contacts and forces in `{w}`, but the cube's edges are no
+/// longer along the gripper's x and y axes (its bottom face stays perpendicular to z).
+/// The library's `box` hypotheses that assume edges along `ex` or `ey` are false
+/// here; those along `ez` still hold.
+fn cube_rotated_grasp() -> Scenario {
+    let mut sc = cube_in_corner();
+    let q = exp_so3(&Vector3::new(0.0, 0.0, 0.5));
+    for v in &mut sc.object.vertices {
+        let p = q.transpose() * Vector3::from(v.position);
+        v.position = [p[0], p[1], p[2]];
+    }
+    for st in &mut sc.script {
+        if let Step::Contact { base, .. } = st {
+            *base = PoseSpec::from_pose(&crate::geometry::Pose {
+                r: base.pose().r * q,
+                t: base.pose().t,
+            });
+        }
+    }
+    sc.name = "cube_rotated_grasp".into();
+    sc.description =
+        "The paper's cube in a corner, held turned 29° about the gripper's z axis".into();
+    sc
 }
 
 fn deg(x: f64) -> f64 {
