@@ -1929,7 +1929,8 @@ fn decide(
     // which a gained contact then absorbs. The window also runs linearised at the
     // unreduced model's estimate, and the same CF is the more consistent of the two
     // (where the reduction is right, its estimate is the better point: it pins what
-    // the data leave loose, which matters with a noisy sensor).
+    // the data leave loose, which matters with a noisy sensor); a false alarm then
+    // continues from that run. `EngineConfig::false_alarm_unreduced`.
     let alternative = eng.cfg.false_alarm_unreduced;
     if alternative {
         let mut unreduced = Candidate::same_cf(snap.clone(), counters.clone());
