@@ -1253,13 +1253,8 @@ impl<'a> Engine<'a> {
         }
         let post = cf.nmskf.posterior();
         let info = weighted_information(&self.cfg, &post)?;
-        let (mut all, mut merges, mut created) = self.base_overlay(cf);
-        if let Some(sel) = cf.primitive.as_ref() {
-            if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
-                all.push(inst);
-            }
-        }
-        let cons: Vec<&Instance> = all.iter().collect();
+        let unreduced = self.model_instances(cf, false);
+        let cons: Vec<&Instance> = unreduced.iter().collect();
         if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None) {
             self.relinearise(cf, &p);
         }
@@ -1269,10 +1264,19 @@ impl<'a> Engine<'a> {
     /// The constraint sets of the selected models: the base (earlier CFs), then the
     /// primitive model and the reduction in force.
     fn selected_instances(&self, cf: &Cf) -> Vec<Instance> {
+        self.model_instances(cf, true)
+    }
+
+    /// The base's constraint sets, the primitive model's and, with `reduction`, the
+    /// reduction's in force.
+    fn model_instances(&self, cf: &Cf, reduction: bool) -> Vec<Instance> {
         let (mut all, mut merges, mut created) = self.base_overlay(cf);
-        for sel in [cf.primitive.as_ref(), cf.reduction.as_ref()]
-            .into_iter()
-            .flatten()
+        for sel in [
+            cf.primitive.as_ref(),
+            cf.reduction.as_ref().filter(|_| reduction),
+        ]
+        .into_iter()
+        .flatten()
         {
             if let Some(inst) = self.reinstantiate(cf, &sel.0, &mut merges, &mut created) {
                 all.push(inst);
@@ -1517,7 +1521,8 @@ pub fn run(
         return Err(EngineError::Empty);
     }
     check_layout(lib)?;
-    let cfg = &match median_rate(samples) {
+    let rate_hz = median_rate(samples);
+    let cfg = &match rate_hz {
         Some(rate) => cfg.at_rate(rate),
         None => *cfg,
     };
@@ -1804,7 +1809,7 @@ pub fn run(
         model,
         decomposition,
         trace,
-        rate_hz: median_rate(samples),
+        rate_hz,
         settings: *cfg,
     })
 }
