@@ -446,8 +446,6 @@ pub struct Stats {
     pub transient_window: usize,
     /// Transient boundary.
     pub transient_boundary: f64,
-    /// Log Bayes factor to accept a winner.
-    pub bayes_log_threshold: f64,
     /// Samples of evidence before a decision.
     pub evidence_window: usize,
     /// Sampling rate (Hz) these settings (and the noise factors) are set for.
@@ -461,7 +459,6 @@ impl Default for Stats {
             snis_boundary: 0.005,
             transient_window: 6,
             transient_boundary: 0.60,
-            bayes_log_threshold: std::f64::consts::LN_10,
             evidence_window: 20,
             rate_hz: 10.0,
         }
@@ -1620,19 +1617,6 @@ fn resolve_stats(r: &mut Resolver) -> Stats {
         d.transient_window,
     );
     let evidence_window = window(r, "evidence_window", s.evidence_window, d.evidence_window);
-    let bayes_log_threshold = match s.bayes_log_threshold {
-        Some(x) if !(x.is_finite() && x >= 0.0) => {
-            r.errs.push(LibraryError::BadSetting {
-                field: "bayes_log_threshold",
-                value: x,
-                reason: "must be a finite number >= 0",
-                span: locate_field_value(&r.src.text, "bayes_log_threshold"),
-            });
-            d.bayes_log_threshold
-        }
-        Some(x) => x,
-        None => d.bayes_log_threshold,
-    };
     let rate_hz = match s.rate_hz {
         Some(x) if !(x.is_finite() && x > 0.0) => {
             r.errs.push(LibraryError::BadSetting {
@@ -1651,7 +1635,6 @@ fn resolve_stats(r: &mut Resolver) -> Stats {
         snis_boundary,
         transient_window,
         transient_boundary,
-        bayes_log_threshold,
         evidence_window,
         rate_hz,
     }

@@ -280,9 +280,6 @@ pub struct StatsDecl {
     /// Transient boundary (default 0.60).
     #[serde(default)]
     pub transient_boundary: Option<f64>,
-    /// Log Bayes factor a winner must exceed (default ln 10, Jeffreys' "strong").
-    #[serde(default)]
-    pub bayes_log_threshold: Option<f64>,
     /// Samples of evidence accumulated before a decision (default 20).
     #[serde(default)]
     pub evidence_window: Option<usize>,
