@@ -270,7 +270,8 @@ impl EngineConfig {
     /// ([`EngineConfig::decision_seconds`]). Measured on `cube_in_corner` resampled to
     /// 50 and 100 Hz (`Scenario::at_rate`; seeds 4–11, impacts as long in time or as
     /// long in samples as at 10 Hz, 32 runs): unchanged settings gave a spurious CF
-    /// change on 18 runs and the paper's parameter counts on 17; these on 4 and 28. A
+    /// change on 18 runs and the paper's parameter counts on 17; these on 4 and 28
+    /// (6 and 27 with [`EngineConfig::false_alarm_unreduced`], added after). A
     /// transient window as long in time (`n_c / r` samples, or `n_c` wrenches `1 / r`
     /// apart) gave 5 and 4 spurious runs and delayed the detections on `tilted_box`
     /// (25 Hz): 42–50 instead of 71 of 80 within 6 samples after their transient.
