@@ -16,6 +16,55 @@ use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate, Noise};
 use std::path::Path;
 
+/// Ten times the paper's sensor noise (1 N, 0.1 N·m, 1 mm, 5 mrad).
+const TEN_TIMES: Noise = Noise {
+    force: 1.0,
+    torque: 0.1,
+    position: 1e-3,
+    orientation: 5e-3,
+};
+
+/// The cube at [`TEN_TIMES`] the noise, seeds 0–4, with the settings `config` gives
+/// for each demonstration: (true transitions matched by a recognised change from the
+/// SNIS window before them to 20 samples after their transients — at ten times the
+/// noise a gain takes longer to show than the 6 samples of the paper's sensor —,
+/// recognised changes beyond the truth's count, true transitions).
+fn ten_times_the_noise(
+    lib: &polyfeat::compile::CompiledLibrary,
+    config: impl Fn(&[polyfeat::geometry::Sample]) -> EngineConfig,
+) -> (usize, usize, usize) {
+    let (mut spurious, mut matched, mut total) = (0, 0, 0);
+    for seed in 0..5 {
+        let sim = simulate(
+            &scenario("cube_in_corner").unwrap().with_noise(TEN_TIMES),
+            seed,
+        )
+        .unwrap();
+        let cfg = config(&sim.samples);
+        let out = run(lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let changes: Vec<usize> = out
+            .model
+            .decisions
+            .iter()
+            .filter(|d| d.what == "transition")
+            .map(|d| d.sample)
+            .collect();
+        let truth = sim.truth.transitions();
+        spurious += changes.len().saturating_sub(truth.len());
+        for &t in &truth {
+            let settled = sim.truth.settled(t);
+            if changes
+                .iter()
+                .any(|&g| g + cfg.snis_window >= t && g <= settled + 20)
+            {
+                matched += 1;
+            }
+        }
+        total += truth.len();
+    }
+    (matched, spurious, total)
+}
+
 /// Closed form: the reference sensor gets exactly its inflated noise; another sensor
 /// adds its own covariance to the reference's model error `(f² − 1) Σ_ref`.
 #[test]
@@ -36,45 +85,12 @@ fn model_errors_add_to_the_sensor_noise() {
 fn a_noisier_sensor_told_to_the_pipeline_keeps_the_sequence() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let noise = Noise {
-        force: 1.0,
-        torque: 0.1,
-        position: 1e-3,
-        orientation: 5e-3,
-    };
-    let mut cfg = EngineConfig::from_library(&lib);
-    cfg.sensor_noise =
-        NoiseModel::from_std(noise.position, noise.orientation, noise.force, noise.torque);
-    let (mut spurious, mut matched, mut total, mut checked) = (0, 0, 0, 0);
-    for seed in 0..5 {
-        let sim = simulate(&scenario("cube_in_corner").unwrap().with_noise(noise), seed).unwrap();
-        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
-        // The recognised CF changes against the truth's.
-        let changes: Vec<usize> = out
-            .model
-            .decisions
-            .iter()
-            .filter(|d| d.what == "transition")
-            .map(|d| d.sample)
-            .collect();
-        let truth = sim.truth.transitions();
-        spurious += changes.len().saturating_sub(truth.len());
-        // A true gain is matched by a recognised change from the SNIS window before
-        // it to 20 samples after its transient (at ten times the noise a gain takes
-        // longer to show than the 6 samples of the paper's sensor).
-        for &t in &truth {
-            let settled = sim.truth.settled(t);
-            if changes
-                .iter()
-                .any(|&g| g + cfg.snis_window >= t && g <= settled + 20)
-            {
-                matched += 1;
-            }
-        }
-        total += truth.len();
-        checked += 1;
-    }
-    assert_eq!(checked, 5);
+    let (matched, spurious, total) = ten_times_the_noise(&lib, |_| {
+        let mut cfg = EngineConfig::from_library(&lib);
+        cfg.sensor_noise = TEN_TIMES.model();
+        cfg
+    });
+    assert_eq!(total, 25);
     assert!(spurious <= 6, "{spurious} spurious CF changes over 5 seeds");
     assert!(matched >= 15, "{matched} of {total} transitions matched");
 }
@@ -245,40 +261,13 @@ fn the_sensor_noise_is_read_off_simulated_demonstrations() {
 fn a_noisier_sensor_read_off_the_demonstration_keeps_the_sequence() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let noise = Noise {
-        force: 1.0,
-        torque: 0.1,
-        position: 1e-3,
-        orientation: 5e-3,
-    };
-    let (mut spurious, mut matched, mut total) = (0, 0, 0);
-    for seed in 0..5 {
-        let sim = simulate(&scenario("cube_in_corner").unwrap().with_noise(noise), seed).unwrap();
-        let e = estimate_sensor_noise(&sim.samples).expect("an estimate");
+    let (matched, spurious, total) = ten_times_the_noise(&lib, |samples| {
+        let e = estimate_sensor_noise(samples).expect("an estimate");
         let (used, _) = assumed_noise(&e.noise, &Noise::default(), 2.0);
         let mut cfg = EngineConfig::from_library(&lib);
         cfg.sensor_noise = used.model();
-        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
-        let changes: Vec<usize> = out
-            .model
-            .decisions
-            .iter()
-            .filter(|d| d.what == "transition")
-            .map(|d| d.sample)
-            .collect();
-        let truth = sim.truth.transitions();
-        spurious += changes.len().saturating_sub(truth.len());
-        for &t in &truth {
-            let settled = sim.truth.settled(t);
-            if changes
-                .iter()
-                .any(|&g| g + cfg.snis_window >= t && g <= settled + 20)
-            {
-                matched += 1;
-            }
-        }
-        total += truth.len();
-    }
+        cfg
+    });
     assert_eq!(total, 25);
     assert!(spurious <= 5, "{spurious} spurious CF changes over 5 seeds");
     assert!(matched >= 15, "{matched} of {total} transitions matched");
