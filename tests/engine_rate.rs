@@ -136,3 +136,58 @@ fn a_faster_demonstration_is_recognised_as_at_the_papers_rate() {
         "per-sample settings: paper's counts on {paper_per_sample} of {runs} runs"
     );
 }
+
+/// The reported uncertainty does not shrink with the rate either: the contact-loss
+/// scenario (the same motion) at 10 and at 100 Hz reports f1 and v1 with standard
+/// deviations within a factor 1.6 of each other on every axis (measured 0.73–1.01),
+/// where ten times the samples counted in full would make them √10 ≈ 3.2 times
+/// smaller; and at 100 Hz the errors stay inside the reported 3σ.
+#[test]
+fn the_reported_uncertainty_is_that_of_the_reference_rate() {
+    let lib = shipped();
+    let cfg = EngineConfig::from_library(&lib);
+    let sd = |rate: f64| {
+        let sc = scenario("contact_loss").unwrap().at_rate(rate).unwrap();
+        let sim = simulate(&sc, 1).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let f = out
+            .model
+            .environment_faces
+            .iter()
+            .find(|f| f.id == "f1")
+            .unwrap()
+            .clone();
+        let v = out
+            .model
+            .object_vertices
+            .iter()
+            .find(|v| v.id == "v1")
+            .unwrap()
+            .clone();
+        let tf = sim.truth.face("f1").unwrap();
+        let tv = sim.truth.vertex("v1").unwrap();
+        let mut sds = Vec::new();
+        let mut z = Vec::new();
+        for i in 0..4 {
+            let s = f.covariance[i][i].sqrt();
+            let truth = if i < 3 { tf.normal[i] } else { tf.offset };
+            let est = if i < 3 { f.normal[i] } else { f.offset };
+            sds.push(s);
+            z.push((est - truth).abs() / s);
+        }
+        for i in 0..3 {
+            let s = v.covariance[i][i].sqrt();
+            sds.push(s);
+            z.push((v.position[i] - tv.position[i]).abs() / s);
+        }
+        (sds, z)
+    };
+    let (slow, _) = sd(10.0);
+    let (fast, z) = sd(100.0);
+    assert_eq!(slow.len(), 7);
+    for (i, (a, b)) in slow.iter().zip(&fast).enumerate() {
+        let r = b / a;
+        assert!((1.0 / 1.6..=1.6).contains(&r), "parameter {i}: σ ratio {r}");
+    }
+    assert!(z.iter().all(|&z| z < 3.0), "errors in σ at 100 Hz: {z:?}");
+}

@@ -1289,11 +1289,17 @@ impl<'a> Engine<'a> {
     /// The reported covariance of the selected model at its estimate: the Laplace
     /// covariance under [`Information::reported`] (the pose equations' information
     /// corrected for the pose noise, the wrench's at
-    /// [`EngineConfig::covariance_wrench_information`]); `None` where it fails, and
-    /// the projection's own covariance is reported.
+    /// [`EngineConfig::covariance_wrench_information`]), at the likelihood's power
+    /// [`EngineConfig::likelihood_tempering`]: for a demonstration faster than the
+    /// library's reference rate, [`EngineConfig::at_rate`] counts a second of data as
+    /// at that rate in the evidence, and the reported uncertainty does not shrink with
+    /// the rate either (the model errors are coherent over seconds). `None` where it
+    /// fails, and the projection's own covariance is reported.
     fn reported_covariance(&self, cf: &Cf, p: &Projection) -> Option<nalgebra::DMatrix<f64>> {
         let post = cf.nmskf.posterior();
-        let info = Information::reported(&post, self.cfg.covariance_wrench_information).ok()?;
+        let info = Information::reported(&post, self.cfg.covariance_wrench_information)
+            .and_then(|i| i.tempered(self.cfg.likelihood_tempering))
+            .ok()?;
         let kinds = kinds_of(self.lib, cf.template);
         let selected = self.selected_instances(cf);
         let refs: Vec<&dyn Constraints> = selected.iter().map(|c| c as &dyn Constraints).collect();
