@@ -63,14 +63,7 @@ pub fn estimate_sensor_noise(samples: &[Sample]) -> Option<NoiseEstimate> {
         if v.iter().any(|x| !x.is_finite()) {
             return None;
         }
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        let med = if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        };
-        sd[a] = med / scale;
+        sd[a] = median(v) / scale;
     }
     let max3 = |k: usize| sd[3 * k..3 * k + 3].iter().copied().fold(0.0, f64::max);
     Some(NoiseEstimate {
@@ -82,6 +75,18 @@ pub fn estimate_sensor_noise(samples: &[Sample]) -> Option<NoiseEstimate> {
         },
         windows,
     })
+}
+
+/// The median of `v` (sorted in place; the mean of the middle two for an even count);
+/// `v` must not be empty.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// The sensor noise to assume when not told: per quantity the estimate where it

@@ -258,14 +258,7 @@ pub fn free_space_scatter(
         if d.is_empty() {
             return 0.0;
         }
-        d.sort_by(f64::total_cmp);
-        let n = d.len();
-        let med = if n % 2 == 1 {
-            d[n / 2]
-        } else {
-            0.5 * (d[n / 2 - 1] + d[n / 2])
-        };
-        med / (0.674_489_75 * std::f64::consts::SQRT_2)
+        crate::engine::noise::median(&mut d) / (0.674_489_75 * std::f64::consts::SQRT_2)
     };
     Some(FreeScatter {
         start: seg.start,
