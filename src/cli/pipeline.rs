@@ -642,7 +642,7 @@ pub fn summary(res: &RunOutput, demo: &Path, noise_line: &str) -> String {
 pub fn rate_note(res: &RunOutput) -> Option<String> {
     let rate = res.rate_hz?;
     let cfg = &res.settings;
-    (rate > cfg.reference_rate_hz * (1.0 + 1e-6)).then(|| {
+    cfg.fold_ratio(rate).map(|_| {
         format!(
             "sampled at {rate:.4} Hz, faster than the {} Hz the library's settings are for: \
              evidence weighed per second as at {} Hz (likelihood power {:.4}), SNIS tail \

@@ -276,17 +276,23 @@ impl EngineConfig {
     /// apart) gave 5 and 4 spurious runs and delayed the detections on `tilted_box`
     /// (25 Hz): 42–50 instead of 71 of 80 within 6 samples after their transient.
     pub fn at_rate(&self, rate_hz: f64) -> EngineConfig {
-        let r = self.reference_rate_hz / rate_hz;
-        // A rate within round-off of the reference (a median interval of 0.1 s read
-        // from a file) is the reference.
-        if !(r.is_finite() && r > 0.0 && r < 1.0 - 1e-6) {
+        let Some(r) = self.fold_ratio(rate_hz) else {
             return *self;
-        }
+        };
         EngineConfig {
             likelihood_tempering: self.likelihood_tempering * r,
             snis_alpha: self.snis_alpha * r,
             ..*self
         }
+    }
+
+    /// `reference / rate` when a demonstration sampled at `rate_hz` is faster than
+    /// [`EngineConfig::reference_rate_hz`] and [`EngineConfig::at_rate`] folds it back;
+    /// `None` otherwise. A rate within round-off of the reference (a median interval
+    /// of 0.1 s read from a file) is the reference.
+    pub fn fold_ratio(&self, rate_hz: f64) -> Option<f64> {
+        let r = self.reference_rate_hz / rate_hz;
+        (r.is_finite() && r > 0.0 && r < 1.0 - 1e-6).then_some(r)
     }
 
     /// The filter's measurement noise: the sensor's, plus the model errors of V-A's

@@ -42,10 +42,8 @@ fn cube_rotated_grasp() -> Scenario {
     }
     for st in &mut sc.script {
         if let Step::Contact { base, .. } = st {
-            *base = PoseSpec::from_pose(&crate::geometry::Pose {
-                r: base.pose().r * q,
-                t: base.pose().t,
-            });
+            let b = base.pose();
+            *base = PoseSpec::from_pose(&crate::geometry::Pose { r: b.r * q, t: b.t });
         }
     }
     sc.name = "cube_rotated_grasp".into();
