@@ -162,6 +162,7 @@ fn linear_nmskf(
         log_evidence: ll,
         pose_information: None,
         pose_noise_information: None,
+        prior_inverses: Default::default(),
     };
     (post, hs, ys, rs)
 }

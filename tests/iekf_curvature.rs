@@ -72,6 +72,7 @@ fn information(m: &Vector3<f64>, sigma: f64) -> Information {
         log_evidence: 0.0,
         pose_information: None,
         pose_noise_information: None,
+        prior_inverses: Default::default(),
     };
     Information::from_posterior(&post).expect("information")
 }

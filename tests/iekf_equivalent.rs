@@ -74,6 +74,7 @@ fn equivalent_reductions_have_equal_evidence() {
             log_evidence: 0.0,
             pose_information: None,
             pose_noise_information: None,
+            prior_inverses: Default::default(),
         };
         let info = Information::from_posterior(&post).expect("information");
         // Faces tied (f2 = f1, f3 = f1), v2 at the height of v1, and v3 at the height of

@@ -134,6 +134,7 @@ fn a_face_set_equal_to_a_nearly_axis_aligned_wall_keeps_its_tilt() {
             log_evidence: 0.0,
             pose_information: None,
             pose_noise_information: None,
+            prior_inverses: Default::default(),
         };
         let info = Information::from_posterior(&post).expect("information");
         let cov = laplace_covariance(&info, &lift, &norm, &[&eq], &x, &cfg).expect("covariance");

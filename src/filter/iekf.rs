@@ -38,7 +38,7 @@
 //! sample): on the simulator the power posterior's own, `1/τ` wider in variance,
 //! was wider than the errors it covers.
 
-use super::nmskf::LiftedPosterior;
+use super::nmskf::{LiftedPosterior, PriorInverse};
 use super::{Constraints, FilterError};
 use crate::model::EcKind;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
@@ -316,8 +316,23 @@ impl Information {
     /// Data information of a lifted posterior.
     pub fn from_posterior(post: &LiftedPosterior) -> Result<Self, FilterError> {
         let (pi, ld) = spd_inverse_logdet(&post.p, "NMSKF posterior covariance")?;
-        let (p0i, ld0) = spd_inverse_logdet(&post.prior_p, "NMSKF prior covariance")?;
-        let lam = &pi - &p0i;
+        let priors = post
+            .prior_inverses
+            .0
+            .get_or_init(|| {
+                let (lifted, lifted_log_det) =
+                    spd_inverse_logdet(&post.prior_p, "NMSKF prior covariance")?;
+                let (primitive, _) = spd_inverse_logdet(&post.prior_px, "IEKF prior covariance")?;
+                Ok(PriorInverse {
+                    lifted,
+                    lifted_log_det,
+                    primitive,
+                })
+            })
+            .as_ref()
+            .map_err(Clone::clone)?;
+        let (p0i, ld0) = (&priors.lifted, priors.lifted_log_det);
+        let lam = &pi - p0i;
         let lam = (&lam + lam.transpose()) * 0.5;
         // Clamped to positive semi-definite where round-off (in directions the data
         // leave unobserved) makes it indefinite: a Cholesky factorisation of Λ + δI,
@@ -332,12 +347,12 @@ impl Information {
             let vals = eig.eigenvalues.map(|v| v.max(0.0));
             &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose()
         };
-        let eta = &pi * &post.mu - &p0i * &post.prior_mu;
+        let eta = &pi * &post.mu - p0i * &post.prior_mu;
         let c0 = -0.5 * post.mu.dot(&(&pi * &post.mu))
-            + 0.5 * post.prior_mu.dot(&(&p0i * &post.prior_mu))
+            + 0.5 * post.prior_mu.dot(&(p0i * &post.prior_mu))
             - 0.5 * ld
             + 0.5 * ld0;
-        let (prior_info, _) = spd_inverse_logdet(&post.prior_px, "IEKF prior covariance")?;
+        let prior_info = priors.primitive.clone();
         Ok(Information {
             lambda,
             eta,

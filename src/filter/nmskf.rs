@@ -250,6 +250,31 @@ pub struct LiftedPosterior {
     /// variables); `Λ_pose − this` is the corrected information (corrected least
     /// squares), zero there and nearly `Λ_pose` where the motion excites.
     pub pose_noise_information: Option<DMatrix<f64>>,
+    /// The inverses of `prior_p` and `prior_px`, computed on first use and shared by
+    /// every posterior of one prior (see [`PriorInverses`]); `Default::default()` for a
+    /// posterior built by hand.
+    pub prior_inverses: PriorInverses,
+}
+
+/// A cache of the inverses of a posterior's priors, `P′₀⁻¹` with `log det P′₀` and
+/// the primitive prior's inverse, for [`Information::from_posterior`](crate::filter::iekf::Information::from_posterior).
+/// The priors change only when an EC is added, removed or tied, while a CF's models
+/// are projected from hundreds of posteriors: the [`Nmskf`] hands the same cache to
+/// all of them and starts a new one with each change of its prior.
+#[derive(Clone, Debug, Default)]
+pub struct PriorInverses(
+    pub(crate) std::sync::Arc<std::sync::OnceLock<Result<PriorInverse, FilterError>>>,
+);
+
+/// The inverses held by [`PriorInverses`].
+#[derive(Clone, Debug)]
+pub struct PriorInverse {
+    /// `P′₀⁻¹`.
+    pub lifted: DMatrix<f64>,
+    /// `log det P′₀`.
+    pub lifted_log_det: f64,
+    /// The inverse of the primitive (IEKF) prior covariance.
+    pub primitive: DMatrix<f64>,
 }
 
 /// `m` in the leading block of an `n × n` zero matrix (a new EC's rows and columns).
@@ -367,6 +392,8 @@ pub struct Nmskf {
     history: std::collections::VecDeque<(f64, Pose)>,
     /// Online friction estimate: `Σ vᵀv` and `Σ vᵀv μ_k` over the samples used.
     mu_stats: (f64, f64, usize),
+    /// The inverses of the priors, shared by the posteriors until the prior changes.
+    prior_inverses: PriorInverses,
     scratch: Scratch,
 }
 
@@ -528,6 +555,7 @@ impl Nmskf {
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
             mu_stats: (0.0, 0.0, 0),
+            prior_inverses: PriorInverses::default(),
             scratch: Scratch::default(),
         })
     }
@@ -603,6 +631,7 @@ impl Nmskf {
         prior_x: &DVector<f64>,
         prior_px: &DMatrix<f64>,
     ) -> Result<(), FilterError> {
+        self.prior_inverses = PriorInverses::default();
         let model = kind.model();
         let np = model.n_params();
         let nl = model.n_lift();
@@ -668,6 +697,7 @@ impl Nmskf {
         if i >= self.blocks.len() {
             return;
         }
+        self.prior_inverses = PriorInverses::default();
         let b = self.blocks.remove(i);
         let nl = b.kind.model().n_lift();
         self.mu = self.mu.clone().remove_rows(b.offset, nl);
@@ -715,6 +745,7 @@ impl Nmskf {
                 .get(e)
                 .is_some_and(|b| b.kind == EcKind::VertexFace)
         };
+        self.prior_inverses = PriorInverses::default();
         if i == j || !vf(i) || !vf(j) {
             return Err(FilterError::InvalidTie {
                 i,
@@ -1768,6 +1799,7 @@ impl Nmskf {
                 .cfg
                 .track_pose_information
                 .then(|| self.pose_noise_information()),
+            prior_inverses: self.prior_inverses.clone(),
         }
     }
 }
