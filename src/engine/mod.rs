@@ -542,6 +542,7 @@ fn prior_fingerprint(info: &Information) -> u64 {
 /// Name of the "no extra hypothesis" option compared with every reduction set.
 pub const NO_REDUCTION: &str = "no extra hypothesis";
 
+#[derive(Clone)]
 struct Engine<'a> {
     lib: &'a CompiledLibrary,
     cfg: EngineConfig,
@@ -883,7 +884,6 @@ impl<'a> Engine<'a> {
         jobs: &[(Option<String>, Vec<&Instance>)],
         meta: &[(usize, Option<usize>)],
     ) -> Vec<Result<Projection, FilterError>> {
-        use rayon::prelude::*;
         let kinds = kinds_of(self.lib, cf.template);
         let norm = Normalisation::new(&kinds);
         let x0 = match &cf.last {
@@ -897,22 +897,39 @@ impl<'a> Engine<'a> {
         // The distinct jobs (with a point of each one's manifold), and for every job
         // the slot of the first earlier one on the same primitive and manifold, else
         // its own.
+        // Each distinct job's projection starts as soon as it is found distinct, and
+        // runs beside the search for the next ones.
         let mut distinct: Vec<(usize, DVector<f64>)> = Vec::new();
         let mut slot: Vec<usize> = Vec::with_capacity(jobs.len());
-        for j in 0..jobs.len() {
-            let found = distinct.iter().position(|(i, point)| {
-                meta[*i].0 == meta[j].0 && same_manifold(&norm, &sets(*i), &sets(j), point, tol)
-            });
-            slot.push(found.unwrap_or_else(|| {
-                distinct.push((j, onto_constraints(&norm, &sets(j), &x0, tol)));
-                distinct.len() - 1
-            }));
-        }
-        let results: Vec<Result<Projection, FilterError>> = distinct
-            .par_iter()
-            .map(|(j, _)| self.evaluate(cf, post, info, &jobs[*j].1, jobs[*j].0.as_deref()))
+        let cells: Vec<std::sync::OnceLock<Result<Projection, FilterError>>> = (0..jobs.len())
+            .map(|_| std::sync::OnceLock::new())
             .collect();
-        slot.iter().map(|&k| results[k].clone()).collect()
+        rayon::scope(|scope| {
+            for j in 0..jobs.len() {
+                let found = distinct.iter().position(|(i, point)| {
+                    meta[*i].0 == meta[j].0 && same_manifold(&norm, &sets(*i), &sets(j), point, tol)
+                });
+                slot.push(found.unwrap_or_else(|| {
+                    distinct.push((j, onto_constraints(&norm, &sets(j), &x0, tol)));
+                    let cell = &cells[distinct.len() - 1];
+                    let job = &jobs[j];
+                    scope.spawn(move |_| {
+                        let _ = cell.set(self.evaluate(cf, post, info, &job.1, job.0.as_deref()));
+                    });
+                    distinct.len() - 1
+                }));
+            }
+        });
+        slot.iter()
+            .map(|&k| {
+                cells[k]
+                    .get()
+                    .cloned()
+                    .unwrap_or(Err(FilterError::NonFinite {
+                        what: "IEKF projection (not run)",
+                    }))
+            })
+            .collect()
     }
 
     /// [`Engine::evaluate`] of each (start key, constraint set), in parallel; the
@@ -1901,17 +1918,42 @@ fn decide(
     let counters = eng.counters.clone();
     // False alarm: the same CF.
     cands.push(Candidate::same_cf(snap.clone(), counters.clone()));
-    for tid in lib.transitions_from(from) {
-        let tr = &lib.transitions[tid].transition;
-        if tr.kind == TransitionKind::FalseAlarm || tr.to == from && tr.kind != TransitionKind::Gain
-        {
-            continue;
-        }
-        eng.counters = counters.clone();
-        let Some(cf) = transform(eng, snap, tid, buf, samples, None)? else {
+    // Each candidate's CF, built in parallel, each from the same counters (an engine
+    // of its own; afterwards the engine's counters are the last one's, as if they had
+    // been built in turn).
+    let tids: Vec<TransitionId> = lib
+        .transitions_from(from)
+        .into_iter()
+        .filter(|&tid| {
+            let tr = &lib.transitions[tid].transition;
+            !(tr.kind == TransitionKind::FalseAlarm
+                || tr.to == from && tr.kind != TransitionKind::Gain)
+        })
+        .collect();
+    /// A candidate's transition, its CF and the counters after naming its features.
+    type Built = (
+        TransitionId,
+        Result<Option<Cf>, EngineError>,
+        BTreeMap<String, usize>,
+    );
+    let built: Vec<Built> = {
+        use rayon::prelude::*;
+        let base: &Engine = eng;
+        tids.par_iter()
+            .map(|&tid| {
+                let mut e = base.clone();
+                e.counters = counters.clone();
+                let cf = transform(&mut e, snap, tid, buf, samples, None);
+                (tid, cf, e.counters)
+            })
+            .collect()
+    };
+    for (tid, cf, after) in built {
+        eng.counters = after;
+        let Some(cf) = cf? else {
             continue;
         };
-        let rank = match tr.kind {
+        let rank = match lib.transitions[tid].transition.kind {
             TransitionKind::Loss => 1,
             _ => 2,
         };
