@@ -1500,15 +1500,43 @@ impl Nmskf {
                 }
             }
         }
-        // S = H P Hᵀ + R_eff (symmetrised).
-        for r2 in 0..m {
-            for r1 in 0..m {
-                let (a0, a1) = sc.span[r1];
-                let mut acc = 0.0;
-                for j in a0..a1 {
-                    acc += sc.h[r1 * n + j] * sc.ph[r2 * n + j];
+        // S = H P Hᵀ + R_eff (symmetrised). Four columns of S at a time, each entry
+        // summed in the same order as alone: the four sums run side by side instead of
+        // waiting on one another.
+        {
+            let (h, ph, s) = (&sc.h, &sc.ph, &mut sc.s);
+            let mut r2 = 0;
+            while r2 + 4 <= m {
+                for r1 in 0..m {
+                    let (a0, a1) = sc.span[r1];
+                    let hr = &h[r1 * n + a0..r1 * n + a1];
+                    let col = |q: usize| &ph[(r2 + q) * n + a0..(r2 + q) * n + a1];
+                    let (p0, p1, p2, p3) = (col(0), col(1), col(2), col(3));
+                    let (mut c0, mut c1, mut c2, mut c3) = (0.0, 0.0, 0.0, 0.0);
+                    for (j, x) in hr.iter().enumerate() {
+                        c0 += x * p0[j];
+                        c1 += x * p1[j];
+                        c2 += x * p2[j];
+                        c3 += x * p3[j];
+                    }
+                    s[r1 + r2 * m] += c0;
+                    s[r1 + (r2 + 1) * m] += c1;
+                    s[r1 + (r2 + 2) * m] += c2;
+                    s[r1 + (r2 + 3) * m] += c3;
                 }
-                sc.s[r1 + r2 * m] += acc;
+                r2 += 4;
+            }
+            for r2 in r2..m {
+                for r1 in 0..m {
+                    let (a0, a1) = sc.span[r1];
+                    let hr = &h[r1 * n + a0..r1 * n + a1];
+                    let p0 = &ph[r2 * n + a0..r2 * n + a1];
+                    let mut acc = 0.0;
+                    for (x, y) in hr.iter().zip(p0) {
+                        acc += x * y;
+                    }
+                    s[r1 + r2 * m] += acc;
+                }
             }
         }
         for r2 in 0..m {
@@ -1646,9 +1674,15 @@ impl Nmskf {
                     finite &= pm[i + j * n].is_finite();
                 }
             }
-            for j in 0..n {
-                for i in 0..j {
-                    pm[j + i * n] = pm[i + j * n];
+            // (In tiles, so that the strided writes stay in cache.)
+            const TILE: usize = 16;
+            for jb in (0..n).step_by(TILE) {
+                for ib in (0..=jb).step_by(TILE) {
+                    for j in jb..(jb + TILE).min(n) {
+                        for i in ib..(ib + TILE).min(j) {
+                            pm[j + i * n] = pm[i + j * n];
+                        }
+                    }
                 }
             }
             if !finite || !mus.iter().all(|v| v.is_finite()) {
