@@ -10,7 +10,7 @@ use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
-use polyfeat::sim::{scenario, simulate, SegmentKind};
+use polyfeat::sim::{scenario, simulate};
 
 /// The information through the filter's cache equals the one from an empty cache.
 fn same_as_fresh(f: &Nmskf, stage: &str) {
@@ -32,13 +32,7 @@ fn same_as_fresh(f: &Nmskf, stage: &str) {
 fn the_cached_prior_inverses_follow_every_change_of_the_prior() {
     let s = scenario("cube_in_corner").expect("scenario");
     let sim = simulate(&s, 0).expect("simulate");
-    let segs: Vec<_> = sim
-        .truth
-        .segments
-        .iter()
-        .filter(|g| g.kind == SegmentKind::Contact)
-        .cloned()
-        .collect();
+    let segs: Vec<_> = sim.truth.contact_segments().cloned().collect();
     let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
     let mut f = Nmskf::new(NmskfConfig::new(
         NoiseModel::paper_sensor().inflated(5.0, 50.0),

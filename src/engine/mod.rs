@@ -920,6 +920,8 @@ impl<'a> Engine<'a> {
                 }));
             }
         });
+        // (Every spawned projection has run when the scope ends: a cell is empty only
+        // if its projection panicked, which the scope propagates.)
         slot.iter()
             .map(|&k| {
                 cells[k]
