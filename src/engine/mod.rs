@@ -328,6 +328,12 @@ pub enum EngineError {
     /// The demonstration is empty.
     #[error("the demonstration has no samples")]
     Empty,
+    /// SNIS fired with no state before the updates it undoes (an internal invariant).
+    #[error("sample {sample}: the consistency test fired with no earlier state to return to; this is a bug in polyfeat, please report it with the demonstration")]
+    NothingToUndo {
+        /// The sample at which SNIS fired.
+        sample: usize,
+    },
     /// A numerical failure in the filters.
     #[error(transparent)]
     Filter(#[from] FilterError),
@@ -1542,6 +1548,94 @@ fn p_value(stat: f64, dof: usize) -> f64 {
     }
 }
 
+/// The states from which the last `m` updates are undone (III-C): a few snapshots of
+/// the CF and the samples tracked since the oldest. The state before any of the last
+/// `m` updates is the newest snapshot before it with the plain NMSKF updates of the
+/// samples in between replayed (updates are deterministic, so it is the same state to
+/// the bit). A snapshot is taken at most every `m` updates, and before the first update
+/// after the CF changed otherwise (a re-linearisation, a re-selection), instead of a
+/// copy of the whole CF before every update.
+struct Undo {
+    m: usize,
+    /// `(sample, CF before its update)`, oldest first.
+    snaps: VecDeque<(usize, Cf)>,
+    /// The samples updated since the oldest snapshot, in order.
+    tracked: VecDeque<usize>,
+    /// The CF changed other than by an update since the newest snapshot.
+    touched: bool,
+}
+
+impl Undo {
+    fn new(m: usize) -> Self {
+        Undo {
+            m: m.max(1),
+            snaps: VecDeque::new(),
+            tracked: VecDeque::new(),
+            touched: false,
+        }
+    }
+
+    fn clear(&mut self) {
+        self.snaps.clear();
+        self.tracked.clear();
+        self.touched = false;
+    }
+
+    /// The CF changed other than by an NMSKF update.
+    fn touched(&mut self) {
+        self.touched = true;
+    }
+
+    /// The oldest sample whose update may have to be undone.
+    fn oldest_undoable(&self) -> Option<usize> {
+        let n = self.tracked.len();
+        self.tracked.get(n.saturating_sub(self.m)).copied()
+    }
+
+    /// Before the update of sample `k`, with the CF as it is then.
+    fn before_update(&mut self, k: usize, cf: &Cf) {
+        let since = self.snaps.back().map_or(usize::MAX, |(kb, _)| {
+            self.tracked.iter().filter(|&&j| j >= *kb).count()
+        });
+        if self.touched || since >= self.m {
+            self.snaps.push_back((k, cf.clone()));
+            self.touched = false;
+        }
+        self.tracked.push_back(k);
+        // Keep the newest snapshot at or before the oldest undoable update, and the rest.
+        if let Some(k0) = self.oldest_undoable() {
+            while self.snaps.len() > 1 && self.snaps[1].0 <= k0 {
+                self.snaps.pop_front();
+            }
+        }
+        if let Some(&(kb, _)) = self.snaps.front() {
+            while self.tracked.front().is_some_and(|&j| j < kb) {
+                self.tracked.pop_front();
+            }
+        }
+    }
+
+    /// The CF before the oldest of the last `m` updates, and that sample (SNIS fired at
+    /// sample `k`).
+    fn undo(&self, k: usize, samples: &[Sample]) -> Result<(usize, Cf), EngineError> {
+        let missing = EngineError::NothingToUndo { sample: k };
+        let Some(k0) = self.oldest_undoable() else {
+            return Err(missing);
+        };
+        let (kb, snap) = self
+            .snaps
+            .iter()
+            .rev()
+            .find(|(kb, _)| *kb <= k0)
+            .ok_or(missing)?;
+        let mut cf = snap.clone();
+        for &j in self.tracked.iter().filter(|&&j| j >= *kb && j < k0) {
+            cf.nmskf.update(&samples[j])?;
+        }
+        Ok((k0, cf))
+    }
+}
+
 /// Run the pipeline over a demonstration.
 pub fn run(
     lib: &CompiledLibrary,
@@ -1614,8 +1708,8 @@ pub fn run(
     let mut labels: Vec<Label> = Vec::with_capacity(samples.len());
     let mut trace: Vec<TraceRow> = Vec::with_capacity(samples.len());
     let mut decomposition: Vec<DecompositionRow> = Vec::with_capacity(samples.len());
-    // Snapshots of the CF before each of the last m updates, with the sample index.
-    let mut ring: VecDeque<(usize, Cf)> = VecDeque::with_capacity(m + 1);
+    // The CF before each of the last m updates, to undo them.
+    let mut undo = Undo::new(m);
     let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
     let mut since_eval = 0usize;
     // Tracking updates since the current contact set began.
@@ -1699,15 +1793,12 @@ pub fn run(
                 age = buf.len();
             }
             snis.reset();
-            ring.clear();
+            undo.clear();
             since_eval = 0;
             continue;
         }
         // Tracking.
-        ring.push_back((k, cf.clone()));
-        while ring.len() > m {
-            ring.pop_front();
-        }
+        undo.before_update(k, &cf);
         let info = cf.nmskf.update(s)?;
         let sv = snis.push(info.nis, info.n_h);
         labels.push(Label::Cf(cf_index(&records)));
@@ -1719,16 +1810,14 @@ pub fn run(
         ));
         if sv.fired {
             // Undo the last m updates (III-C).
-            let (k0, snap) = ring
-                .pop_front()
-                .expect("ring holds m snapshots when SNIS fires");
+            let (k0, snap) = undo.undo(k, samples)?;
             for l in labels.iter_mut().take(k + 1).skip(k0) {
                 if *l != Label::Transient {
                     *l = Label::Cf(usize::MAX);
                 }
             }
             deciding = Some((k, snap, Vec::new()));
-            ring.clear();
+            undo.clear();
             continue;
         }
         since_eval += 1;
@@ -1742,10 +1831,12 @@ pub fn run(
             .max((cfg.reevaluate_growth * age as f64) as usize);
         if relinearise_due(age) && since_eval < interval {
             eng.refresh(&mut cf)?;
+            undo.touched();
         }
         if cf.nmskf.n_contacts() > 0 && since_eval >= interval {
             since_eval = 0;
             eng.select_models(&mut cf, k, true)?;
+            undo.touched();
         }
     }
     progress(samples.len());
@@ -2427,6 +2518,81 @@ fn new_contact_prior(
 mod tests {
     use super::*;
     use crate::geometry::Pose;
+
+    /// [`Undo`] rebuilds, to the bit, the CF that a copy before every update would
+    /// have kept: over CF1 of `cube_in_corner`, with re-linearisations (changes other
+    /// than updates) on an irregular schedule, the state it returns at every sample
+    /// equals the copy taken before the oldest of the last `m` updates.
+    #[test]
+    fn undo_returns_the_state_a_copy_per_update_would_have_kept() {
+        let sim =
+            crate::sim::simulate(&crate::sim::scenario("cube_in_corner").unwrap(), 3).unwrap();
+        let seg = sim.truth.contact_segments().next().unwrap().clone();
+        let samples = &sim.samples;
+        let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
+        let mut nm = Nmskf::new(crate::filter::nmskf::NmskfConfig::new(noise)).unwrap();
+        let s0 = &samples[seg.start];
+        let x0 = crate::model::init::vertex_face_from_wrench(&s0.wrench, &s0.pose, 1.0).unwrap();
+        let pc =
+            crate::filter::nmskf::default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+        nm.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
+            .unwrap();
+        let mut cf = Cf {
+            template: 0,
+            keys: vec![],
+            base_merges: vec![],
+            base: vec![],
+            base_created: vec![],
+            primitive: None,
+            reduction: None,
+            nmskf: nm,
+            evidence: BTreeMap::new(),
+            n_params: 0,
+            last: None,
+            starts: Default::default(),
+            priors: Default::default(),
+            selected_key: None,
+            skipped: Default::default(),
+            origin: None,
+            decided: false,
+        };
+        let m = 6;
+        let mut undo = Undo::new(m);
+        let mut copies: VecDeque<(usize, Cf)> = VecDeque::new();
+        let (mut checked, mut touched) = (0, 0);
+        for k in seg.start..seg.start + 300 {
+            undo.before_update(k, &cf);
+            copies.push_back((k, cf.clone()));
+            if copies.len() > m {
+                copies.pop_front();
+            }
+            cf.nmskf.update(&samples[k]).unwrap();
+            if k % 7 == 3 || k % 11 == 0 {
+                let lin = cf.nmskf.blocks()[0].lin.clone();
+                let moved: Vec<f64> = lin.iter().map(|v| v * (1.0 + 1e-3)).collect();
+                cf.nmskf.set_linearisation(0, &moved);
+                undo.touched();
+                touched += 1;
+            }
+            if copies.len() == m {
+                let (k0, got) = undo.undo(k, samples).unwrap();
+                let (k_ref, want) = copies.front().unwrap();
+                assert_eq!(k0, *k_ref);
+                assert!(got.nmskf.mean() == want.nmskf.mean(), "mean at {k}");
+                assert!(
+                    got.nmskf.covariance() == want.nmskf.covariance(),
+                    "P at {k}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(
+            checked > 250 && touched > 40,
+            "{checked} checks, {touched} changes"
+        );
+        // Fewer snapshots than updates are kept.
+        assert!(undo.snaps.len() <= 3, "{} snapshots", undo.snaps.len());
+    }
 
     /// A fourth vertex of a face on a face adds no wrench direction wherever it lies
     /// in the face: three non-collinear contacts carry every normal force on it
