@@ -4,8 +4,9 @@
 //! Per sample:
 //! 1. **Transient detection** (eq. 24): during a transient the estimates are frozen.
 //! 2. **NMSKF update** of the current CF (eqs. 15–17).
-//! 3. **SNIS test** (eq. 23). On a detection the last `m` updates are undone (a snapshot
-//!    ring keeps them) and the engine collects `W` further samples. Every transition the
+//! 3. **SNIS test** (eq. 23). On a detection the last `m` updates are undone (from a
+//!    snapshot and a replay of the updates since it, see `Undo`) and the engine
+//!    collects `W` further samples. Every transition the
 //!    graph allows from the current template — contact gain, contact loss of each EC,
 //!    false alarm — is run from the snapshot over those samples; the consistent candidate
 //!    with the fewest contacts changed wins (false alarm, then loss, then gain), so a
