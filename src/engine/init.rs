@@ -12,7 +12,7 @@
 //! tried and the fit with the smallest whitened residual and positive `φ_new` wins.
 //!
 //! The normal is taken from the part of the new contact's force that the old contacts
-//! could not carry ([`carried_removed`]): three contacts on a face carry every force
+//! could not carry (`carried_removed`): three contacts on a face carry every force
 //! along its normal at any point, so the new contact's share of such a force is not
 //! observed, and left in, it only tilts the new face (the cube's wall in CF4, whose
 //! tilt nothing else observes, started tens of degrees off and stayed there; over 40
