@@ -400,6 +400,29 @@ struct Cf {
 }
 
 impl Cf {
+    /// A CF of `template` with this filter, before any decision.
+    fn new(template: TemplateId, nmskf: Nmskf) -> Self {
+        Cf {
+            template,
+            keys: vec![],
+            base_merges: vec![],
+            base: vec![],
+            base_created: vec![],
+            primitive: None,
+            reduction: None,
+            nmskf,
+            evidence: BTreeMap::new(),
+            n_params: 0,
+            last: None,
+            starts: Default::default(),
+            priors: Default::default(),
+            selected_key: None,
+            skipped: Default::default(),
+            origin: None,
+            decided: false,
+        }
+    }
+
     /// The names of the selected primitive and reduced models.
     fn models(&self) -> (Option<String>, Option<String>) {
         (
@@ -1677,25 +1700,7 @@ pub fn run(
     ncfg.second_order = cfg.second_order;
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     ncfg.track_pose_information = cfg.wrench_information < 1.0;
-    let mut cf = Cf {
-        template: free,
-        keys: vec![],
-        base_merges: vec![],
-        base: vec![],
-        base_created: vec![],
-        primitive: None,
-        reduction: None,
-        nmskf: Nmskf::new(ncfg)?,
-        evidence: BTreeMap::new(),
-        n_params: 0,
-        last: None,
-        starts: Default::default(),
-        priors: Default::default(),
-        selected_key: None,
-        skipped: Default::default(),
-        origin: None,
-        decided: false,
-    };
+    let mut cf = Cf::new(free, Nmskf::new(ncfg)?);
     let m = cfg.snis_window.max(1);
     let mut snis = Snis::new(m, cfg.snis_alpha);
     let mut transient =
@@ -2538,25 +2543,7 @@ mod tests {
             crate::filter::nmskf::default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
         nm.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
             .unwrap();
-        let mut cf = Cf {
-            template: 0,
-            keys: vec![],
-            base_merges: vec![],
-            base: vec![],
-            base_created: vec![],
-            primitive: None,
-            reduction: None,
-            nmskf: nm,
-            evidence: BTreeMap::new(),
-            n_params: 0,
-            last: None,
-            starts: Default::default(),
-            priors: Default::default(),
-            selected_key: None,
-            skipped: Default::default(),
-            origin: None,
-            decided: false,
-        };
+        let mut cf = Cf::new(0, nm);
         let m = 6;
         let mut undo = Undo::new(m);
         let mut copies: VecDeque<(usize, Cf)> = VecDeque::new();
