@@ -1670,17 +1670,18 @@ impl Nmskf {
                 if pm[j + j * n] < floor {
                     pm[j + j * n] = floor;
                 }
-                for i in 0..=j {
-                    finite &= pm[i + j * n].is_finite();
-                }
+                finite &= pm[j + j * n].is_finite();
             }
-            // (In tiles, so that the strided writes stay in cache.)
+            // (In tiles, so that the strided writes stay in cache; the entries above
+            // the diagonal are checked on the way.)
             const TILE: usize = 16;
             for jb in (0..n).step_by(TILE) {
                 for ib in (0..=jb).step_by(TILE) {
                     for j in jb..(jb + TILE).min(n) {
                         for i in ib..(ib + TILE).min(j) {
-                            pm[j + i * n] = pm[i + j * n];
+                            let v = pm[i + j * n];
+                            finite &= v.is_finite();
+                            pm[j + i * n] = v;
                         }
                     }
                 }
