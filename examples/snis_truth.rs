@@ -16,6 +16,14 @@
 //! the true model: the v-f ECs, the faces of vertices on one face tied, and a face
 //! touched after the first one perpendicular to it (the paper's H1 for CF4 and CF5).
 //!
+//! `--moment-matching` processes the sign constraints as probit likelihoods
+//! (`SignUpdate::MomentMatching`) instead of the default equality.
+//!
+//! At the end of every segment it compares each vertex of the NMSKF mean (`p = Nᵀ n̂`)
+//! with the simulator's, and prints per formation and vertex the median error, the
+//! median standard deviation and the seeds inside the 95 % ellipsoid (χ²(3) ≤ 7.81):
+//! whether the filter's covariance, which the SNIS relies on, is honest.
+//!
 //! It also prints, per formation, the RMS of the force residual `w − Ĝ φ̂` (eq. 30)
 //! beside the RMS of the simulator's true friction force (the paper's Fig. 7 argument:
 //! the reconstruction must leave less than the friction it models).
@@ -23,7 +31,7 @@
 use nalgebra::DVector;
 use polyfeat::filter::consistency::Snis;
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
-use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig, SignUpdate};
 use polyfeat::filter::{Constraints, Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
@@ -118,6 +126,36 @@ struct Tally {
     where_worst: String,
     /// Per formation: Σ‖force residual‖², Σ‖true friction‖², samples (eq. 30, Fig. 7).
     rms: std::collections::BTreeMap<String, (f64, f64, usize)>,
+    /// Per (formation, vertex) at the segment ends.
+    vertices: std::collections::BTreeMap<(String, String), Vec<VertexEnd>>,
+}
+
+/// A vertex at a segment end: |error|, largest σ, NEES.
+type VertexEnd = (f64, f64, f64);
+
+/// The vertex of v-f block `b` in the NMSKF mean (`p = Nᵀ n̂`, `N = n pᵀ` in the lift)
+/// and its covariance.
+fn vertex(f: &Nmskf, b: usize) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
+    let blk = &f.blocks()[b];
+    let (mu, p, o) = (f.mean(), f.covariance(), blk.offset);
+    let nh = nalgebra::Vector3::new(blk.lin[3], blk.lin[4], blk.lin[5]).normalize();
+    let v =
+        nalgebra::Vector3::from_fn(|a, _| (0..3).map(|i| nh[i] * mu[o + 3 * i + a]).sum::<f64>());
+    let c = nalgebra::Matrix3::from_fn(|a, a2| {
+        let mut s = 0.0;
+        for i in 0..3 {
+            for i2 in 0..3 {
+                s += nh[i] * nh[i2] * p[(o + 3 * i + a, o + 3 * i2 + a2)];
+            }
+        }
+        s
+    });
+    (v, c)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
 }
 
 fn run(name: &str, seed: u64, t: &mut Tally) {
@@ -128,6 +166,9 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = 0.2;
     cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
+    if std::env::args().any(|a| a == "--moment-matching") {
+        cfg.sign_update = SignUpdate::MomentMatching;
+    }
     let mut f = Nmskf::new(cfg).expect("filter");
     let mut held: Vec<TruthContact> = Vec::new();
     let mut ties: Vec<(usize, usize)> = Vec::new();
@@ -267,6 +308,21 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
                 relinearise(&mut f, &ties, &perp);
             }
         }
+        if seg.kind == SegmentKind::Contact {
+            for (b, h) in held.iter().enumerate() {
+                let Some(tv) = sim.truth.vertex(&h.vertex) else {
+                    continue;
+                };
+                let (v, c) = vertex(&f, b);
+                let e = v - nalgebra::Vector3::from(tv.position);
+                let nees = c.try_inverse().map_or(f64::INFINITY, |ci| e.dot(&(ci * e)));
+                let sd = (0..3).map(|a| c[(a, a)].sqrt()).fold(0.0, f64::max);
+                t.vertices
+                    .entry((seg.formation.clone(), h.vertex.clone()))
+                    .or_default()
+                    .push((e.norm(), sd, nees));
+            }
+        }
         if verbose() {
             let at: Vec<String> = fired_at.iter().take(8).map(|k| k.to_string()).collect();
             println!(
@@ -311,6 +367,19 @@ fn check(name: &str) -> bool {
             "  {name} {k}: force residual RMS {:.2} N, friction RMS {:.2} N",
             (res2 / *n as f64).sqrt(),
             (fr2 / *n as f64).sqrt()
+        );
+    }
+    println!(
+        "  {name} vertices at the segment ends (median |error|, median largest σ, seeds \
+         inside the 95 % ellipsoid):"
+    );
+    for ((form, v), l) in &t.vertices {
+        println!(
+            "  {name} {form} {v}: {:.1} mm, σ {:.1} mm, {}/{}",
+            median(l.iter().map(|x| x.0).collect()) * 1e3,
+            median(l.iter().map(|x| x.1).collect()) * 1e3,
+            l.iter().filter(|x| x.2 <= 7.81).count(),
+            l.len()
         );
     }
     t.missed == 0 && t.fires == 0

@@ -22,7 +22,11 @@
 //! contact points until the centre of pressure lies between them (without it two ECs on
 //! an edge slide together, `v2 → v1`). Its rows come after the tested ones and are not
 //! counted in the NIS: an active inequality is not an equation with Gaussian noise.
-//! The reported decomposition (eq. 30) is the non-negative least-squares one.
+//! [`SignUpdate::MomentMatching`] processes them instead as probit likelihoods
+//! `Φ(φ_i(x′) / σ_w)` by moment matching, which does not make the in-face position of a
+//! vertex certain where the data only bound it (the default stays the equality, see
+//! [`SignUpdate`]). The reported decomposition (eq. 30) is the non-negative
+//! least-squares one.
 //!
 //! **Friction** (V-A: ≈ 5 N at 28 N) is Coulomb friction opposing the sliding of the
 //! contact point. Where the object's material point at a contact has measurably moved
@@ -111,6 +115,8 @@ pub struct NmskfConfig {
     /// Process active sign constraints (eqs. 5–7) as pseudo-measurements (see
     /// `update`); `false` leaves them out (the decomposition is still clipped).
     pub sign_rows: bool,
+    /// How an active sign constraint updates the state (see [`SignUpdate`]).
+    pub sign_update: SignUpdate,
     /// Friction with a known sliding direction: when the contact point of an EC has
     /// moved along its face by more than three standard deviations of the pose noise
     /// within the last `friction_window` seconds (and the latest step does not reverse
@@ -151,6 +157,28 @@ pub struct NmskfConfig {
     pub track_pose_information: bool,
 }
 
+/// How an active sign constraint (eqs. 5–7: a contact that would have to pull,
+/// `φ̂_i < 0`) updates the NMSKF.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SignUpdate {
+    /// The active-set form: the pseudo-measurement `φ_i(x′) = 0` with the noise of
+    /// `φ̂_i`, processed with the sample's other rows; it may move every contact point.
+    /// It shrinks the covariance at every sample the constraint is active, although the
+    /// data only bound the contact point by the centre of pressure: with the true model
+    /// on `cube_in_corner`, the along-edge position of v2 after e-f came out 96 mm off
+    /// with σ ≈ 2 mm (median over 20 seeds, `examples/snis_truth`).
+    #[default]
+    Equality,
+    /// The probit likelihood `P(φ_i ≥ 0 | x′) = Φ(φ_i(x′) / σ_w)`, processed after the
+    /// tested rows by moment matching (assumed density filtering): the estimate moves
+    /// as far as the inequality needs, and its spread shrinks only as far as the
+    /// truncation does. It moves the *other* contact points only: a contact that pulls
+    /// lies on the far side of the line (or point) through the others from the centre
+    /// of pressure, and moving it further away only tends to `φ_i → 0⁻` at infinity
+    /// (with it, the vertex ran away to 1.5 m on one seed).
+    MomentMatching,
+}
+
 impl NmskfConfig {
     /// Defaults with the given noise model.
     pub fn new(noise: NoiseModel) -> Self {
@@ -163,6 +191,7 @@ impl NmskfConfig {
             second_order: false,
             friction: 0.0,
             sign_rows: true,
+            sign_update: SignUpdate::Equality,
             friction_window: 0.5,
             friction_magnitude_std: 1.0,
             estimate_friction: true,
@@ -450,6 +479,10 @@ struct Scratch {
     uws: Vec<Vector6<f64>>,
     /// ECs with an active sign constraint.
     neg: Vec<usize>,
+    /// The diagonal of `R_eff` (before `H P Hᵀ` is added).
+    rdiag: Vec<f64>,
+    /// The gains of the sign constraints' moment matching (see `sign_moment_match`).
+    adf: Vec<f64>,
     /// Friction groups: (normal, tangent axes, friction wrench per axis).
     friction: Vec<FrictionGroup>,
 }
@@ -1130,6 +1163,7 @@ impl Nmskf {
         }
         let n_s = neg.len();
         let nd = n_w + n_s;
+        let adf = cfg.sign_update == SignUpdate::MomentMatching;
         let m = k + nd;
         if m == 0 {
             sc.phi = phi;
@@ -1199,6 +1233,9 @@ impl Nmskf {
                     _ => None,
                 };
                 for (r, uw) in uws.iter().enumerate() {
+                    if r >= n_w && adf && neg[r - n_w] == i {
+                        continue;
+                    }
                     let base = (k + r) * n + b.offset;
                     let cols = if r < n_w { nl } else { arms };
                     for j in 0..cols {
@@ -1500,6 +1537,11 @@ impl Nmskf {
                 }
             }
         }
+        // The sign rows' own noise (the diagonal of R_eff), for their moment matching.
+        sc.rdiag.clear();
+        if adf {
+            sc.rdiag.extend((0..m).map(|i| sc.s[i + i * m]));
+        }
         // S = H P Hᵀ + R_eff (symmetrised). Four columns of S at a time, each entry
         // summed in the same order as alone: the four sums run side by side instead of
         // waiting on one another.
@@ -1571,8 +1613,10 @@ impl Nmskf {
         }
         let nis: f64 = sc.tmp[..tested].iter().map(|v| v * v).sum();
         let nis_pose = sc.tmp[..k].iter().map(|v| v * v).sum();
-        // V = P Hᵀ L⁻ᵀ, in place, column by column.
-        for r in 0..m {
+        // V = P Hᵀ L⁻ᵀ, in place, column by column, for the tested rows (the sign
+        // rows' columns stay P Hᵀ, for their moment matching below).
+        let mt = if adf { tested } else { m };
+        for r in 0..mt {
             let (done, rest) = sc.ph.split_at_mut(r * n);
             let col = &mut rest[..n];
             for q in 0..r {
@@ -1590,7 +1634,7 @@ impl Nmskf {
         // µ ← µ + V y; P ← P − V Vᵀ (upper triangle, then mirrored).
         {
             let mus = mu.as_mut_slice();
-            for r in 0..m {
+            for r in 0..mt {
                 let y = sc.tmp[r];
                 let v = &sc.ph[r * n..(r + 1) * n];
                 for (mi, vi) in mus.iter_mut().zip(v) {
@@ -1600,7 +1644,7 @@ impl Nmskf {
             let pm = p.as_mut_slice();
             let v = &sc.ph[..];
             let mut r = 0;
-            while r + 4 <= m {
+            while r + 4 <= mt {
                 let (v0, v1, v2, v3) = (
                     &v[r * n..(r + 1) * n],
                     &v[(r + 1) * n..(r + 2) * n],
@@ -1622,7 +1666,7 @@ impl Nmskf {
                 }
                 r += 4;
             }
-            match m - r {
+            match mt - r {
                 3 => {
                     let (v0, v1, v2) = (
                         &v[r * n..(r + 1) * n],
@@ -1659,6 +1703,24 @@ impl Nmskf {
                     }
                 }
                 _ => {}
+            }
+            // Active sign constraints (eqs. 5–7), after the tested rows: each is the
+            // probit factor P(φ_i ≥ 0 | x′) = Φ(φ_i(x′) / σ_w), processed by moment
+            // matching (assumed density filtering), not as the equality φ_i = 0.
+            if mt < m {
+                sign_moment_match(
+                    mus,
+                    pm,
+                    n,
+                    mt,
+                    m,
+                    &sc.h,
+                    &sc.ph,
+                    &sc.tmp,
+                    &sc.e0,
+                    &sc.rdiag,
+                    &mut sc.adf,
+                );
             }
             // Process model (eqs. 11–14): process noise Q = process_std² I, and every
             // variance kept above floor_std²; mirror the upper triangle.
@@ -2029,6 +2091,117 @@ fn decompose_ls(
 
 /// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
 /// triangle is overwritten with `L` (`A = L Lᵀ`). False if `A` is not positive definite.
+/// The unilateral constraints (eqs. 5–7) of the sign rows `mt..m` as probit factors,
+/// by moment matching (assumed density filtering, one row after the other).
+///
+/// A sign row `q` says that the least-squares wrench coordinate `φ_i(x′)`, linearised
+/// as `c = e0_q + h_q (x′ − µ_old)`, belongs to a contact that pushes: the true `φ_i`,
+/// measured with the noise `σ_w² = R_qq`, is non-negative, a likelihood
+/// `Φ(c / σ_w)`. With `c ~ N(m_c, σ_c²)` under the current estimate and
+/// `s² = σ_c² + σ_w²`, `z = m_c / s` and the inverse Mills ratio `λ = ϕ(z)/Φ(z)`, the
+/// moments of `c` under the factor are `m_c + λ σ_c²/s` and
+/// `σ_c² (1 − σ_c² λ (λ + z)/s²)`; the state follows along the gain `g = P h_qᵀ`.
+///
+/// Processed as the equality `φ_i = 0` (the active-set form) the same constraint shrinks
+/// the covariance at every sample it is active, although the data say only that the
+/// contact point lies beyond the centre of pressure: the in-face position of a vertex
+/// then became certain to 2 mm and wrong by 10 cm. The factor moves the estimate as
+/// far as the inequality needs and reduces its spread only as far as the truncation
+/// does (not at all once the constraint is satisfied with margin).
+///
+/// On entry `mu` and the upper triangle of `p` (`n × n`, column-major) hold the update
+/// by the tested rows `0..mt`: `ph` holds their columns `V_r` (`P Hᵀ L⁻ᵀ`) followed by
+/// `P_old h_qᵀ` of the sign rows, `y` the whitened innovations, `e0` every row's value at
+/// `µ_old` and `rdiag` every row's noise variance.
+#[allow(clippy::too_many_arguments)]
+fn sign_moment_match(
+    mu: &mut [f64],
+    p: &mut [f64],
+    n: usize,
+    mt: usize,
+    m: usize,
+    h: &[f64],
+    ph: &[f64],
+    y: &[f64],
+    e0: &[f64],
+    rdiag: &[f64],
+    gains: &mut Vec<f64>,
+) {
+    // The sign rows already matched: `(step_j, β_j)` and their gains `g_j` in `gains`.
+    gains.clear();
+    let mut done: Vec<(f64, f64)> = Vec::new();
+    let mut g = vec![0.0; n];
+    for q in mt..m {
+        let hq = &h[q * n..(q + 1) * n];
+        // After the tested rows: P h_qᵀ = P_old h_qᵀ − Σ V_r (V_r · h_q), and the mean
+        // moved by Σ V_r y_r; after the earlier sign rows, by −β_j g_j (g_j · h_q) and
+        // step_j g_j.
+        g.copy_from_slice(&ph[q * n..(q + 1) * n]);
+        let mut mc = e0[q];
+        for r in 0..mt {
+            let v = &ph[r * n..(r + 1) * n];
+            let a: f64 = v.iter().zip(hq).map(|(x, y)| x * y).sum();
+            mc += a * y[r];
+            for (gi, vi) in g.iter_mut().zip(v) {
+                *gi -= a * vi;
+            }
+        }
+        for (j, &(step, beta)) in done.iter().enumerate() {
+            let gj = &gains[j * n..(j + 1) * n];
+            let a: f64 = gj.iter().zip(hq).map(|(x, y)| x * y).sum();
+            mc += a * step;
+            for (gi, vi) in g.iter_mut().zip(gj) {
+                *gi -= beta * a * vi;
+            }
+        }
+        let sc2: f64 = g.iter().zip(hq).map(|(x, y)| x * y).sum();
+        let sw2 = rdiag[q];
+        if !(sc2 > 0.0 && sw2 >= 0.0 && sc2.is_finite() && mc.is_finite()) {
+            done.push((0.0, 0.0));
+            gains.extend_from_slice(&g);
+            continue;
+        }
+        let s2 = sc2 + sw2;
+        let s = s2.sqrt();
+        let z = mc / s;
+        let lam = inverse_mills(z);
+        // µ += g λ / s; P −= β g gᵀ with β = λ (λ + z) / s², in (0, 1/s²).
+        let step = lam / s;
+        let beta = lam * (lam + z) / s2;
+        if !(step.is_finite() && beta.is_finite()) || beta <= 0.0 {
+            done.push((0.0, 0.0));
+            gains.extend_from_slice(&g);
+            continue;
+        }
+        for (mi, gi) in mu.iter_mut().zip(&g) {
+            *mi += step * gi;
+        }
+        for j in 0..n {
+            let gj = g[j] * beta;
+            let pc = &mut p[j * n..j * n + j + 1];
+            for (pi, gi) in pc.iter_mut().zip(&g[..=j]) {
+                *pi -= gi * gj;
+            }
+        }
+        done.push((step, beta));
+        gains.extend_from_slice(&g);
+    }
+}
+
+/// The inverse Mills ratio `ϕ(z) / Φ(z)` of the standard normal, stable for `z → −∞`
+/// (where it tends to `−z`).
+fn inverse_mills(z: f64) -> f64 {
+    if z < -30.0 {
+        // Φ(z) = ϕ(z)/(−z) (1 − 1/z² + 3/z⁴ − 15/z⁶ + …); Φ itself underflows
+        // near z = −38.
+        let z2 = z * z;
+        return -z / (1.0 - 1.0 / z2 + 3.0 / (z2 * z2) - 15.0 / (z2 * z2 * z2));
+    }
+    let pdf = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let cdf = 0.5 * statrs::function::erf::erfc(-z / std::f64::consts::SQRT_2);
+    pdf / cdf
+}
+
 fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
     for j in 0..m {
         let mut d = a[j + j * m];
@@ -2049,4 +2222,229 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
         }
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{inverse_mills, sign_moment_match};
+
+    /// `N(x; µ, P)` up to its constant, for a 2 × 2 `P`.
+    fn gauss2(x: [f64; 2], mu: [f64; 2], p: [[f64; 2]; 2]) -> f64 {
+        let det = p[0][0] * p[1][1] - p[0][1] * p[1][0];
+        let (a, b) = (x[0] - mu[0], x[1] - mu[1]);
+        let q = (p[1][1] * a * a - 2.0 * p[0][1] * a * b + p[0][0] * b * b) / det;
+        (-0.5 * q).exp()
+    }
+
+    fn std_cdf(z: f64) -> f64 {
+        0.5 * statrs::function::erf::erfc(-z / std::f64::consts::SQRT_2)
+    }
+
+    /// One tested row and one sign row on a 2-D state: the update by the tested row
+    /// (closed form) followed by `sign_moment_match` must give the mean and covariance
+    /// of prior × Gaussian likelihood × probit factor, computed here by quadrature on
+    /// a grid. (A single probit factor on a Gaussian is matched exactly.)
+    #[test]
+    fn sign_moment_match_equals_the_moments_of_the_truncated_posterior() {
+        let mut cases = 0;
+        for &(e0s, sw2) in &[(-2.0f64, 0.3f64), (-0.4, 1.0), (0.5, 0.2), (-5.0, 0.05)] {
+            let mu0: [f64; 2] = [0.3, -0.2];
+            let p0: [[f64; 2]; 2] = [[2.0, 0.6], [0.6, 1.0]];
+            // Tested row: value e_t(x) = e0t + ht·(x − µ0), noise rt, measured 0.
+            let (ht, e0t, rt): ([f64; 2], f64, f64) = ([1.0, -0.5], 0.7, 0.5);
+            // Sign row: c(x) = e0s + hs·(x − µ0), factor Φ(c / σ_w).
+            let hs: [f64; 2] = [0.4, 1.2];
+            // The filter's form of the tested update: L = √S, y = −e0t / L,
+            // V = P htᵀ / L.
+            let pht = [
+                p0[0][0] * ht[0] + p0[0][1] * ht[1],
+                p0[1][0] * ht[0] + p0[1][1] * ht[1],
+            ];
+            let l = (ht[0] * pht[0] + ht[1] * pht[1] + rt).sqrt();
+            let y = -e0t / l;
+            let v = [pht[0] / l, pht[1] / l];
+            let mut mu = [mu0[0] + v[0] * y, mu0[1] + v[1] * y];
+            // Column-major, upper triangle used.
+            let mut p = [
+                p0[0][0] - v[0] * v[0],
+                p0[1][0] - v[1] * v[0],
+                p0[0][1] - v[0] * v[1],
+                p0[1][1] - v[1] * v[1],
+            ];
+            let phs = [
+                p0[0][0] * hs[0] + p0[0][1] * hs[1],
+                p0[1][0] * hs[0] + p0[1][1] * hs[1],
+            ];
+            let h = [ht[0], ht[1], hs[0], hs[1]];
+            let ph = [v[0], v[1], phs[0], phs[1]];
+            let mut gains = Vec::new();
+            sign_moment_match(
+                &mut mu,
+                &mut p,
+                2,
+                1,
+                2,
+                &h,
+                &ph,
+                &[y],
+                &[e0t, e0s],
+                &[rt, sw2],
+                &mut gains,
+            );
+            // Quadrature over ±10 σ of the prior.
+            let (nq, w) = (801, 10.0);
+            let (mut z, mut m1, mut m2) = (0.0, [0.0; 2], [[0.0; 2]; 2]);
+            for i in 0..nq {
+                for j in 0..nq {
+                    let x = [
+                        mu0[0] + w * p0[0][0].sqrt() * (2.0 * i as f64 / (nq - 1) as f64 - 1.0),
+                        mu0[1] + w * p0[1][1].sqrt() * (2.0 * j as f64 / (nq - 1) as f64 - 1.0),
+                    ];
+                    let d = [x[0] - mu0[0], x[1] - mu0[1]];
+                    let et = e0t + ht[0] * d[0] + ht[1] * d[1];
+                    let c = e0s + hs[0] * d[0] + hs[1] * d[1];
+                    let f =
+                        gauss2(x, mu0, p0) * (-0.5 * et * et / rt).exp() * std_cdf(c / sw2.sqrt());
+                    z += f;
+                    for a in 0..2 {
+                        m1[a] += f * x[a];
+                        for b in 0..2 {
+                            m2[a][b] += f * x[a] * x[b];
+                        }
+                    }
+                }
+            }
+            let mean = [m1[0] / z, m1[1] / z];
+            for a in 0..2 {
+                assert!(
+                    (mu[a] - mean[a]).abs() < 1e-6,
+                    "case ({e0s}, {sw2}): mean[{a}] {} vs quadrature {}",
+                    mu[a],
+                    mean[a]
+                );
+                for b in a..2 {
+                    let cov = m2[a][b] / z - mean[a] * mean[b];
+                    // Upper triangle: entry (a, b) with a ≤ b at a + 2 b.
+                    assert!(
+                        (p[a + 2 * b] - cov).abs() < 1e-6,
+                        "case ({e0s}, {sw2}): P[{a}][{b}] {} vs quadrature {cov}",
+                        p[a + 2 * b]
+                    );
+                }
+            }
+            cases += 1;
+        }
+        assert_eq!(cases, 4);
+    }
+
+    /// Two sign rows in one call equal the same rows matched one after the other, each
+    /// from the state the previous one left (the bookkeeping of the earlier rows' gains
+    /// and mean shifts).
+    #[test]
+    fn sign_rows_in_one_call_equal_one_row_at_a_time() {
+        let n = 3;
+        let mu0 = [0.1, -0.4, 0.25];
+        // Column-major, symmetric.
+        let p0 = [1.5, 0.3, -0.2, 0.3, 0.8, 0.1, -0.2, 0.1, 0.6];
+        let hs = [[0.5, -1.0, 0.3], [1.1, 0.2, -0.7]];
+        let e0 = [-0.8, -0.3];
+        let rd = [0.2, 0.4];
+        let pmul = |p: &[f64], h: &[f64]| -> Vec<f64> {
+            (0..n)
+                .map(|i| (0..n).map(|j| p[i + j * n] * h[j]).sum())
+                .collect()
+        };
+        let full = |p: &mut [f64]| {
+            for j in 0..n {
+                for i in 0..j {
+                    p[j + i * n] = p[i + j * n];
+                }
+            }
+        };
+        // Both at once.
+        let (mut mu_a, mut p_a) = (mu0.to_vec(), p0.to_vec());
+        let h: Vec<f64> = hs.iter().flatten().copied().collect();
+        let ph: Vec<f64> = hs.iter().flat_map(|hq| pmul(&p0, hq)).collect();
+        let mut gains = Vec::new();
+        sign_moment_match(
+            &mut mu_a,
+            &mut p_a,
+            n,
+            0,
+            2,
+            &h,
+            &ph,
+            &[],
+            &e0,
+            &rd,
+            &mut gains,
+        );
+        full(&mut p_a);
+        // One, then the other from the state it left.
+        let (mut mu_b, mut p_b) = (mu0.to_vec(), p0.to_vec());
+        sign_moment_match(
+            &mut mu_b,
+            &mut p_b,
+            n,
+            0,
+            1,
+            &hs[0],
+            &pmul(&p0, &hs[0]),
+            &[],
+            &e0[..1],
+            &rd[..1],
+            &mut gains,
+        );
+        full(&mut p_b);
+        let shift: f64 = (0..n).map(|j| hs[1][j] * (mu_b[j] - mu0[j])).sum();
+        let ph2 = pmul(&p_b, &hs[1]);
+        sign_moment_match(
+            &mut mu_b,
+            &mut p_b,
+            n,
+            0,
+            1,
+            &hs[1],
+            &ph2,
+            &[],
+            &[e0[1] + shift],
+            &rd[1..],
+            &mut gains,
+        );
+        full(&mut p_b);
+        // Both rows were active (they moved the estimate).
+        assert!((0..n).all(|j| (mu_a[j] - mu0[j]).abs() > 1e-3));
+        for j in 0..n {
+            assert!((mu_a[j] - mu_b[j]).abs() < 1e-12, "µ[{j}]");
+        }
+        for (a, b) in p_a.iter().zip(&p_b) {
+            assert!((a - b).abs() < 1e-12, "P {a} vs {b}");
+        }
+    }
+
+    /// The inverse Mills ratio against `ϕ(z) / Φ(z)` from statrs' normal distribution,
+    /// its value at 0 (`2 ϕ(0) = √(2/π)`) and its limit `−z` (`z → −∞`).
+    #[test]
+    fn inverse_mills_ratio() {
+        use statrs::distribution::{Continuous, ContinuousCDF, Normal};
+        let nd = Normal::new(0.0, 1.0).unwrap();
+        let mut checked = 0;
+        for i in 0..=380 {
+            let z = -30.0 + 0.1 * i as f64;
+            let want = nd.pdf(z) / nd.cdf(z);
+            let got = inverse_mills(z);
+            assert!(
+                (got - want).abs() <= 1e-9 * want.max(1.0),
+                "λ({z}) = {got}, want {want}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 300);
+        assert!((inverse_mills(0.0) - (2.0 / std::f64::consts::PI).sqrt()).abs() < 1e-15);
+        // Across the switch to the series, and far out.
+        let (a, b) = (inverse_mills(-30.0 + 1e-9), inverse_mills(-30.0 - 1e-9));
+        assert!((a - b).abs() < 1e-8 * a, "{a} vs {b}");
+        let far = inverse_mills(-1e3);
+        assert!((far - 1e3).abs() < 1e-2, "{far}");
+    }
 }

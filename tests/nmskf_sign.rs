@@ -1,0 +1,141 @@
+//! The unilateral constraints (eqs. 5–7) of the NMSKF in CF2 of `cube_in_corner`, with
+//! the TRUE segmentation and model (v1 and v2 on f1): where v2 lies along the edge is
+//! observed by neither the poses (the edge stays on the floor) nor the span of the
+//! wrench base; only the centres of pressure bound it (v2 lies beyond every one of
+//! them), with the friction moments.
+//!
+//! The equality form of the active sign constraints (`SignUpdate::Equality`, the
+//! default) pins v2 at the boundary and makes it certain there; processed as probit
+//! likelihoods by moment matching (`SignUpdate::MomentMatching`) the estimate moves past
+//! the bound. Both are compared here with the simulator's v2 after e-f (measured: the
+//! equality leaves v2 89–119 mm short of its true place with σ ≈ 1.5 mm on seeds 0–7,
+//! moment matching 16–46 mm with σ ≈ 6 mm, still too confident).
+
+use nalgebra::{DVector, Vector3};
+use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig, SignUpdate};
+use polyfeat::filter::{NoiseModel, PriorConfig};
+use polyfeat::model::init::vertex_face_from_wrench;
+use polyfeat::model::EcKind;
+use polyfeat::sim::{scenario, simulate, SegmentKind};
+
+/// Re-linearise at the projection onto the primitive model.
+fn relinearise(f: &mut Nmskf) {
+    let post = f.posterior();
+    let info = Information::from_posterior(&post).expect("information");
+    let lift = CfLift::new(&post.kinds);
+    let norm = Normalisation::new(&post.kinds);
+    if let Ok(p) = project(
+        &info,
+        &lift,
+        &norm,
+        &[],
+        &post.lin,
+        &ProjectionConfig::default(),
+    ) {
+        for i in 0..post.kinds.len() {
+            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
+        }
+    }
+}
+
+/// The vertex of v-f block `b` in the NMSKF mean: `p = Nᵀ n̂` (`N = n pᵀ` in the lift),
+/// with its covariance.
+fn vertex(f: &Nmskf, b: usize) -> (Vector3<f64>, nalgebra::Matrix3<f64>) {
+    let blk = &f.blocks()[b];
+    let (mu, p, o) = (f.mean(), f.covariance(), blk.offset);
+    let nh = Vector3::new(blk.lin[3], blk.lin[4], blk.lin[5]).normalize();
+    let v = Vector3::from_fn(|a, _| (0..3).map(|i| nh[i] * mu[o + 3 * i + a]).sum::<f64>());
+    let c = nalgebra::Matrix3::from_fn(|a, a2| {
+        let mut s = 0.0;
+        for i in 0..3 {
+            for i2 in 0..3 {
+                s += nh[i] * nh[i2] * p[(o + 3 * i + a, o + 3 * i2 + a2)];
+            }
+        }
+        s
+    });
+    (v, c)
+}
+
+/// v2's error along the edge (the gripper x axis) and its standard deviation after
+/// CF1 + CF2 of one seed.
+fn v2_after_edge_face(seed: u64, sign: SignUpdate) -> (f64, f64) {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let sim = simulate(&s, seed).expect("simulate");
+    let segs: Vec<_> = sim
+        .truth
+        .segments
+        .iter()
+        .filter(|g| g.kind == SegmentKind::Contact)
+        .cloned()
+        .collect();
+    assert_eq!(segs[1].formation, "e-f");
+    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+    let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
+    cfg.friction = 0.2;
+    cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
+    cfg.sign_update = sign;
+    let mut f = Nmskf::new(cfg).expect("filter");
+    let cf1 = sim.segment_samples(&segs[0]);
+    let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");
+    f.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
+        .expect("add v1");
+    for (k, smp) in cf1.iter().enumerate() {
+        f.update(smp).expect("update");
+        if relinearise_due(k + 1) {
+            relinearise(&mut f);
+        }
+    }
+    let n1 = &f.blocks()[0].lin;
+    let x2 = DVector::from_vec(vec![0.0, 0.0, 0.0, n1[3], n1[4], n1[5], 0.0]);
+    f.add_contact(EcKind::VertexFace, &x2, &pc).expect("add v2");
+    for (k, smp) in sim.segment_samples(&segs[1]).iter().enumerate() {
+        f.update(smp).expect("update");
+        if relinearise_due(k + 1) {
+            relinearise(&mut f);
+        }
+    }
+    let truth = Vector3::from(sim.truth.vertex("v2").expect("v2").position);
+    let (v, c) = vertex(&f, 1);
+    assert!(v.iter().all(|x| x.is_finite()) && c.iter().all(|x| x.is_finite()));
+    (v[0] - truth[0], c[(0, 0)].sqrt())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+#[test]
+fn moment_matched_sign_constraints_place_v2_along_the_edge_better_than_the_equality() {
+    let seeds: Vec<u64> = (0..8).collect();
+    let mut eq = Vec::new();
+    let mut mm = Vec::new();
+    for &seed in &seeds {
+        let (e_eq, s_eq) = v2_after_edge_face(seed, SignUpdate::Equality);
+        let (e_mm, s_mm) = v2_after_edge_face(seed, SignUpdate::MomentMatching);
+        println!(
+            "seed {seed}: v2 along the edge, equality {:.1} ± {:.1} mm, moment matching \
+             {:.1} ± {:.1} mm",
+            e_eq * 1e3,
+            s_eq * 1e3,
+            e_mm * 1e3,
+            s_mm * 1e3
+        );
+        eq.push(e_eq.abs());
+        mm.push(e_mm.abs());
+    }
+    assert_eq!((eq.len(), mm.len()), (seeds.len(), seeds.len()));
+    let (m_eq, m_mm) = (median(eq), median(mm));
+    println!(
+        "median |error|: equality {:.1} mm, moment matching {:.1} mm",
+        m_eq * 1e3,
+        m_mm * 1e3
+    );
+    assert!(
+        m_mm < 0.5 * m_eq,
+        "moment matching {m_mm} vs equality {m_eq}"
+    );
+    assert!(m_mm < 0.05, "moment matching median error {m_mm} m");
+}
