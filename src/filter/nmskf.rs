@@ -326,6 +326,7 @@ fn accumulate_pose_noise_information(
     pose: &Pose,
     sigma_pose: &Matrix6<f64>,
     ri: &DMatrix<f64>,
+    sc: &mut PoseNoiseScratch,
 ) {
     let Some(l) = sigma_pose.cholesky() else {
         return;
@@ -333,64 +334,104 @@ fn accumulate_pose_noise_information(
     let l = l.l();
     // The rows are linear in t and smooth in R: a step of a thousandth of the noise.
     let h = 1e-3;
-    let mut kinds: Vec<EcKind> = Vec::new();
+    sc.kinds.clear();
     for b in blocks {
-        if !kinds.contains(&b.kind) {
-            kinds.push(b.kind);
+        if !sc.kinds.contains(&b.kind) {
+            sc.kinds.push(b.kind);
         }
     }
-    // Per kind, the six derivatives (columns of an nl × 6 matrix).
-    let ds: Vec<DMatrix<f64>> = kinds
-        .iter()
-        .map(|kind| {
-            let model = kind.model();
-            let nl = model.n_lift();
-            let (mut up, mut dn) = (vec![0.0; nl], vec![0.0; nl]);
-            let mut d = DMatrix::zeros(nl, 6);
-            for j in 0..6 {
-                let dz = l.column(j).into_owned() * h;
-                model.pose_row(&pose.perturbed(&dz), &mut up);
-                model.pose_row(&pose.perturbed(&-dz), &mut dn);
-                for i in 0..nl {
-                    d[(i, j)] = (up[i] - dn[i]) / (2.0 * h);
-                }
+    let nk = sc.kinds.len();
+    // Per kind, the six derivatives: an nl × 6 column-major matrix `d[i + nl j]`.
+    sc.ds.resize_with(nk, Vec::new);
+    for (kind, d) in sc.kinds.iter().zip(sc.ds.iter_mut()) {
+        let model = kind.model();
+        let nl = model.n_lift();
+        sc.up.clear();
+        sc.up.resize(nl, 0.0);
+        sc.dn.clear();
+        sc.dn.resize(nl, 0.0);
+        d.clear();
+        d.resize(nl * 6, 0.0);
+        for j in 0..6 {
+            let dz: Vector6<f64> = l.column(j) * h;
+            model.pose_row(&pose.perturbed(&dz), &mut sc.up);
+            model.pose_row(&pose.perturbed(&-dz), &mut sc.dn);
+            for i in 0..nl {
+                d[i + nl * j] = (sc.up[i] - sc.dn[i]) / (2.0 * h);
             }
-            d
-        })
-        .collect();
-    let idx = |k: EcKind| kinds.iter().position(|x| *x == k).unwrap_or(0);
+        }
+    }
     // Σ_j d_j(κ_a) d_j(κ_b)ᵀ per pair of kinds, as its non-zero entries (row, column,
     // value), computed on first use (for v-f the R and t parts only: 90 of 169).
-    let nk = kinds.len();
-    let mut outer: Vec<Option<Vec<(usize, usize, f64)>>> = vec![None; nk * nk];
+    sc.outer.resize_with(nk * nk, Vec::new);
+    sc.done.clear();
+    sc.done.resize(nk * nk, false);
     let n = acc.nrows();
     let am = acc.as_mut_slice();
     for (ai, ba) in blocks.iter().enumerate() {
-        let ka = idx(ba.kind);
+        let ka = sc.kinds.iter().position(|x| *x == ba.kind).unwrap_or(0);
         for (bi, bb) in blocks.iter().enumerate().skip(ai) {
             let w = 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]);
             if w == 0.0 {
                 continue;
             }
-            let kb = idx(bb.kind);
-            let m = outer[ka * nk + kb].get_or_insert_with(|| {
-                let (da, db) = (&ds[ka], &ds[kb]);
-                let mut m = Vec::new();
-                for c in 0..db.nrows() {
-                    for r in 0..da.nrows() {
-                        let v: f64 = (0..6).map(|j| da[(r, j)] * db[(c, j)]).sum();
+            let kb = sc.kinds.iter().position(|x| *x == bb.kind).unwrap_or(0);
+            let slot = ka * nk + kb;
+            if !sc.done[slot] {
+                let (da, db) = (&sc.ds[ka], &sc.ds[kb]);
+                let (na, nb) = (da.len() / 6, db.len() / 6);
+                // Which of the six derivatives of each row are non-zero (a v-f row's R
+                // part moves with the rotation only, its t part with the translation
+                // only): the terms that are exactly zero leave each sum as it is.
+                let nz = |d: &[f64], nl: usize, r: usize| {
+                    (0..6).fold(0u8, |m, j| m | (u8::from(d[r + nl * j] != 0.0) << j))
+                };
+                sc.mask_a.clear();
+                sc.mask_a.extend((0..na).map(|r| nz(da, na, r)));
+                let m = &mut sc.outer[slot];
+                m.clear();
+                for c in 0..nb {
+                    let mc = nz(db, nb, c);
+                    if mc == 0 {
+                        continue;
+                    }
+                    let dc = &db[c..];
+                    for (r, ma) in sc.mask_a.iter().enumerate() {
+                        let both = ma & mc;
+                        if both == 0 {
+                            continue;
+                        }
+                        let dr = &da[r..];
+                        let mut v = 0.0;
+                        for j in 0..6 {
+                            if both & (1 << j) != 0 {
+                                v += dr[na * j] * dc[nb * j];
+                            }
+                        }
                         if v != 0.0 {
                             m.push((r, c, v));
                         }
                     }
                 }
-                m
-            });
-            for &(r, c, v) in m.iter() {
+                sc.done[slot] = true;
+            }
+            for &(r, c, v) in sc.outer[slot].iter() {
                 am[(bb.offset + c) * n + ba.offset + r] += w * v;
             }
         }
     }
+}
+
+/// Reused buffers of [`accumulate_pose_noise_information`].
+#[derive(Clone, Debug, Default)]
+struct PoseNoiseScratch {
+    kinds: Vec<EcKind>,
+    ds: Vec<Vec<f64>>,
+    up: Vec<f64>,
+    dn: Vec<f64>,
+    outer: Vec<Vec<(usize, usize, f64)>>,
+    done: Vec<bool>,
+    mask_a: Vec<u8>,
 }
 
 /// The NMSKF of one contact formation.
@@ -485,6 +526,8 @@ struct Scratch {
     adf: Vec<f64>,
     /// Friction groups: (normal, tangent axes, friction wrench per axis).
     friction: Vec<FrictionGroup>,
+    /// Buffers of the pose-noise information.
+    pose_noise: PoseNoiseScratch,
 }
 
 /// The tested equations of one update (pose rows and the wrench rows outside the span).
@@ -1499,6 +1542,7 @@ impl Nmskf {
                     &sample.pose,
                     &cfg.noise.pose,
                     &ri,
+                    &mut sc.pose_noise,
                 );
             }
         }
