@@ -133,26 +133,6 @@ struct Tally {
 /// A vertex at a segment end: |error|, largest σ, NEES.
 type VertexEnd = (f64, f64, f64);
 
-/// The vertex of v-f block `b` in the NMSKF mean (`p = Nᵀ n̂`, `N = n pᵀ` in the lift)
-/// and its covariance.
-fn vertex(f: &Nmskf, b: usize) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
-    let blk = &f.blocks()[b];
-    let (mu, p, o) = (f.mean(), f.covariance(), blk.offset);
-    let nh = nalgebra::Vector3::new(blk.lin[3], blk.lin[4], blk.lin[5]).normalize();
-    let v =
-        nalgebra::Vector3::from_fn(|a, _| (0..3).map(|i| nh[i] * mu[o + 3 * i + a]).sum::<f64>());
-    let c = nalgebra::Matrix3::from_fn(|a, a2| {
-        let mut s = 0.0;
-        for i in 0..3 {
-            for i2 in 0..3 {
-                s += nh[i] * nh[i2] * p[(o + 3 * i + a, o + 3 * i2 + a2)];
-            }
-        }
-        s
-    });
-    (v, c)
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -313,7 +293,9 @@ fn run(name: &str, seed: u64, t: &mut Tally) {
                 let Some(tv) = sim.truth.vertex(&h.vertex) else {
                     continue;
                 };
-                let (v, c) = vertex(&f, b);
+                let Some((v, c)) = f.vertex_estimate(b) else {
+                    continue;
+                };
                 let e = v - nalgebra::Vector3::from(tv.position);
                 let nees = c.try_inverse().map_or(f64::INFINITY, |ci| e.dot(&(ci * e)));
                 let sd = (0..3).map(|a| c[(a, a)].sqrt()).fold(0.0, f64::max);

@@ -39,25 +39,6 @@ fn relinearise(f: &mut Nmskf) {
     }
 }
 
-/// The vertex of v-f block `b` in the NMSKF mean: `p = Nᵀ n̂` (`N = n pᵀ` in the lift),
-/// with its covariance.
-fn vertex(f: &Nmskf, b: usize) -> (Vector3<f64>, nalgebra::Matrix3<f64>) {
-    let blk = &f.blocks()[b];
-    let (mu, p, o) = (f.mean(), f.covariance(), blk.offset);
-    let nh = Vector3::new(blk.lin[3], blk.lin[4], blk.lin[5]).normalize();
-    let v = Vector3::from_fn(|a, _| (0..3).map(|i| nh[i] * mu[o + 3 * i + a]).sum::<f64>());
-    let c = nalgebra::Matrix3::from_fn(|a, a2| {
-        let mut s = 0.0;
-        for i in 0..3 {
-            for i2 in 0..3 {
-                s += nh[i] * nh[i2] * p[(o + 3 * i + a, o + 3 * i2 + a2)];
-            }
-        }
-        s
-    });
-    (v, c)
-}
-
 /// v2's error along the edge (the gripper x axis) and its standard deviation after
 /// CF1 + CF2 of one seed.
 fn v2_after_edge_face(seed: u64, sign: SignUpdate) -> (f64, f64) {
@@ -97,7 +78,7 @@ fn v2_after_edge_face(seed: u64, sign: SignUpdate) -> (f64, f64) {
         }
     }
     let truth = Vector3::from(sim.truth.vertex("v2").expect("v2").position);
-    let (v, c) = vertex(&f, 1);
+    let (v, c) = f.vertex_estimate(1).expect("v2 is a v-f block");
     assert!(v.iter().all(|x| x.is_finite()) && c.iter().all(|x| x.is_finite()));
     (v[0] - truth[0], c[(0, 0)].sqrt())
 }

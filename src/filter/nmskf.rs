@@ -80,7 +80,7 @@
 use super::{cubature, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::{Pose, Sample};
 use crate::model::EcKind;
-use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SymmetricEigen, Vector3, Vector6};
 
 /// Settings of the NMSKF.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -522,8 +522,8 @@ struct Scratch {
     neg: Vec<usize>,
     /// The diagonal of `R_eff` (before `H P Hᵀ` is added).
     rdiag: Vec<f64>,
-    /// The gains of the sign constraints' moment matching (see `sign_moment_match`).
-    adf: Vec<f64>,
+    /// Buffers of the sign constraints' moment matching.
+    adf: SignScratch,
     /// Friction groups: (normal, tangent axes, friction wrench per axis).
     friction: Vec<FrictionGroup>,
     /// Buffers of the pose-noise information.
@@ -1908,6 +1908,33 @@ impl Nmskf {
         rec
     }
 
+    /// The vertex of v-f block `i` in the current mean, `p = Nᵀ n̂` (the lift holds
+    /// `N = n pᵀ`; `n̂` the unit normal at the block's linearisation point), with its
+    /// covariance `Σ_{i,i′} n̂_i n̂_i′ P[N_ia, N_i′b]`; `None` for another kind of block
+    /// or a zero normal.
+    pub fn vertex_estimate(&self, i: usize) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let b = self
+            .blocks
+            .get(i)
+            .filter(|b| b.kind == EcKind::VertexFace)?;
+        let nh = Vector3::new(b.lin[3], b.lin[4], b.lin[5]);
+        if nh.norm() <= 1e-12 {
+            return None;
+        }
+        let (nh, o) = (nh.normalize(), b.offset);
+        let v = Vector3::from_fn(|a, _| (0..3).map(|k| nh[k] * self.mu[o + 3 * k + a]).sum());
+        let c = Matrix3::from_fn(|a, a2| {
+            let mut s = 0.0;
+            for k in 0..3 {
+                for k2 in 0..3 {
+                    s += nh[k] * nh[k2] * self.p[(o + 3 * k + a, o + 3 * k2 + a2)];
+                }
+            }
+            s
+        });
+        Some((v, c))
+    }
+
     /// The lifted posterior for the IEKF projection (eq. 18).
     pub fn posterior(&self) -> LiftedPosterior {
         let np: usize = self.blocks.iter().map(|b| b.prior_x.len()).sum();
@@ -2169,12 +2196,14 @@ fn sign_moment_match(
     y: &[f64],
     e0: &[f64],
     rdiag: &[f64],
-    gains: &mut Vec<f64>,
+    sc: &mut SignScratch,
 ) {
     // The sign rows already matched: `(step_j, β_j)` and their gains `g_j` in `gains`.
+    let SignScratch { gains, done, g } = sc;
     gains.clear();
-    let mut done: Vec<(f64, f64)> = Vec::new();
-    let mut g = vec![0.0; n];
+    done.clear();
+    g.clear();
+    g.resize(n, 0.0);
     for q in mt..m {
         let hq = &h[q * n..(q + 1) * n];
         // After the tested rows: P h_qᵀ = P_old h_qᵀ − Σ V_r (V_r · h_q), and the mean
@@ -2199,10 +2228,11 @@ fn sign_moment_match(
             }
         }
         let sc2: f64 = g.iter().zip(hq).map(|(x, y)| x * y).sum();
+        let g = &g[..];
         let sw2 = rdiag[q];
         if !(sc2 > 0.0 && sw2 >= 0.0 && sc2.is_finite() && mc.is_finite()) {
             done.push((0.0, 0.0));
-            gains.extend_from_slice(&g);
+            gains.extend_from_slice(g);
             continue;
         }
         let s2 = sc2 + sw2;
@@ -2214,10 +2244,10 @@ fn sign_moment_match(
         let beta = lam * (lam + z) / s2;
         if !(step.is_finite() && beta.is_finite()) || beta <= 0.0 {
             done.push((0.0, 0.0));
-            gains.extend_from_slice(&g);
+            gains.extend_from_slice(g);
             continue;
         }
-        for (mi, gi) in mu.iter_mut().zip(&g) {
+        for (mi, gi) in mu.iter_mut().zip(g) {
             *mi += step * gi;
         }
         for j in 0..n {
@@ -2228,8 +2258,19 @@ fn sign_moment_match(
             }
         }
         done.push((step, beta));
-        gains.extend_from_slice(&g);
+        gains.extend_from_slice(g);
     }
+}
+
+/// Reused buffers of [`sign_moment_match`].
+#[derive(Clone, Debug, Default)]
+struct SignScratch {
+    /// The gains `g_j` of the rows matched so far, one after the other.
+    gains: Vec<f64>,
+    /// Their `(step_j, β_j)`.
+    done: Vec<(f64, f64)>,
+    /// The current row's gain.
+    g: Vec<f64>,
 }
 
 /// The inverse Mills ratio `ϕ(z) / Φ(z)` of the standard normal, stable for `z → −∞`
@@ -2270,7 +2311,7 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{inverse_mills, sign_moment_match};
+    use super::{inverse_mills, sign_moment_match, SignScratch};
 
     /// `N(x; µ, P)` up to its constant, for a 2 × 2 `P`.
     fn gauss2(x: [f64; 2], mu: [f64; 2], p: [[f64; 2]; 2]) -> f64 {
@@ -2321,7 +2362,7 @@ mod tests {
             ];
             let h = [ht[0], ht[1], hs[0], hs[1]];
             let ph = [v[0], v[1], phs[0], phs[1]];
-            let mut gains = Vec::new();
+            let mut scratch = SignScratch::default();
             sign_moment_match(
                 &mut mu,
                 &mut p,
@@ -2333,7 +2374,7 @@ mod tests {
                 &[y],
                 &[e0t, e0s],
                 &[rt, sw2],
-                &mut gains,
+                &mut scratch,
             );
             // Quadrature over ±10 σ of the prior.
             let (nq, w) = (801, 10.0);
@@ -2409,7 +2450,7 @@ mod tests {
         let (mut mu_a, mut p_a) = (mu0.to_vec(), p0.to_vec());
         let h: Vec<f64> = hs.iter().flatten().copied().collect();
         let ph: Vec<f64> = hs.iter().flat_map(|hq| pmul(&p0, hq)).collect();
-        let mut gains = Vec::new();
+        let mut scratch = SignScratch::default();
         sign_moment_match(
             &mut mu_a,
             &mut p_a,
@@ -2421,7 +2462,7 @@ mod tests {
             &[],
             &e0,
             &rd,
-            &mut gains,
+            &mut scratch,
         );
         full(&mut p_a);
         // One, then the other from the state it left.
@@ -2437,7 +2478,7 @@ mod tests {
             &[],
             &e0[..1],
             &rd[..1],
-            &mut gains,
+            &mut scratch,
         );
         full(&mut p_b);
         let shift: f64 = (0..n).map(|j| hs[1][j] * (mu_b[j] - mu0[j])).sum();
@@ -2453,7 +2494,7 @@ mod tests {
             &[],
             &[e0[1] + shift],
             &rd[1..],
-            &mut gains,
+            &mut scratch,
         );
         full(&mut p_b);
         // Both rows were active (they moved the estimate).
