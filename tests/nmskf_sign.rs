@@ -12,45 +12,21 @@
 //! moment matching 16–46 mm with σ ≈ 6 mm, still too confident).
 
 use nalgebra::{DVector, Vector3};
-use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
 use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig, SignUpdate};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
-use polyfeat::sim::{scenario, simulate, SegmentKind};
+use polyfeat::sim::{scenario, simulate};
 
-/// Re-linearise at the projection onto the primitive model.
-fn relinearise(f: &mut Nmskf) {
-    let post = f.posterior();
-    let info = Information::from_posterior(&post).expect("information");
-    let lift = CfLift::new(&post.kinds);
-    let norm = Normalisation::new(&post.kinds);
-    if let Ok(p) = project(
-        &info,
-        &lift,
-        &norm,
-        &[],
-        &post.lin,
-        &ProjectionConfig::default(),
-    ) {
-        for i in 0..post.kinds.len() {
-            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
-        }
-    }
-}
+mod truth_support;
+use truth_support::relinearise;
 
 /// v2's error along the edge (the gripper x axis) and its standard deviation after
 /// CF1 + CF2 of one seed.
 fn v2_after_edge_face(seed: u64, sign: SignUpdate) -> (f64, f64) {
     let s = scenario("cube_in_corner").expect("scenario");
     let sim = simulate(&s, seed).expect("simulate");
-    let segs: Vec<_> = sim
-        .truth
-        .segments
-        .iter()
-        .filter(|g| g.kind == SegmentKind::Contact)
-        .cloned()
-        .collect();
+    let segs: Vec<_> = sim.truth.contact_segments().cloned().collect();
     assert_eq!(segs[1].formation, "e-f");
     let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));

@@ -28,6 +28,9 @@ use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
 use polyfeat::sim::{scenario, simulate, SegmentKind};
 
+mod truth_support;
+use truth_support::relinearise;
+
 /// e-f: f2 = f1 (a, b, c, d) and v2 − v1 along the gripper x axis (equal y and z).
 fn edge_face() -> Equalities {
     Equalities(vec![(10, 3), (11, 4), (12, 5), (13, 6), (8, 1), (9, 2)])
@@ -49,27 +52,6 @@ fn same_contact() -> Equalities {
         (12, 5),
         (13, 6),
     ])
-}
-
-/// Re-linearise every block's noise Jacobians at the projection onto the primitive
-/// model (no reduction).
-fn relinearise(f: &mut Nmskf) {
-    let post = f.posterior();
-    let info = Information::from_posterior(&post).expect("information");
-    let lift = CfLift::new(&post.kinds);
-    let norm = Normalisation::new(&post.kinds);
-    if let Ok(p) = project(
-        &info,
-        &lift,
-        &norm,
-        &[],
-        &post.lin,
-        &ProjectionConfig::default(),
-    ) {
-        for i in 0..post.kinds.len() {
-            f.set_linearisation(i, &p.x.as_slice()[7 * i..7 * i + 7]);
-        }
-    }
 }
 
 fn relinearise_now(k: usize) -> bool {
