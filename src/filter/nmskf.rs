@@ -165,8 +165,8 @@ pub enum SignUpdate {
     /// `φ̂_i`, processed with the sample's other rows; it may move every contact point.
     /// It shrinks the covariance at every sample the constraint is active, although the
     /// data only bound the contact point by the centre of pressure: with the true model
-    /// on `cube_in_corner`, the along-edge position of v2 after e-f came out 96 mm off
-    /// with σ ≈ 2 mm (median over 20 seeds, `examples/snis_truth`).
+    /// on `cube_in_corner`, v2 after e-f came out 97 mm off its true place along the
+    /// edge with σ ≈ 2.5 mm (medians over 20 seeds, `examples/snis_truth`).
     #[default]
     Equality,
     /// The probit likelihood `P(φ_i ≥ 0 | x′) = Φ(φ_i(x′) / σ_w)`, processed after the
