@@ -565,6 +565,16 @@ pub fn relinearise_due(updates: usize) -> bool {
         || (updates > 0 && updates.is_multiple_of(50))
 }
 
+/// [`relinearise_due`], and after each of the first `dense` updates as well: while a
+/// new contact's vertex is still uncertain by decimetres, the wrench rows linearised
+/// at a point ten updates old can throw it far off in one step (with
+/// [`SignUpdate::MomentMatching`], v2 of one `cube_in_corner` seed jumped to the wrong
+/// side of v1 early in e-f and stayed there; re-linearised after each of the first 60
+/// updates, SNIS fired on none of the 130 180 in-segment samples of `snis_truth`).
+pub fn relinearise_due_dense(updates: usize, dense: usize) -> bool {
+    (updates > 0 && updates <= dense) || relinearise_due(updates)
+}
+
 /// The paper's prior covariance (V-A) for a new EC's primitive parameters.
 pub fn default_prior_cov(kind: EcKind, prior: &PriorConfig) -> DMatrix<f64> {
     let sp2 = prior.sigma_p().powi(2);

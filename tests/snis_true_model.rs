@@ -1,0 +1,73 @@
+//! Issue 2's SNIS requirement inside the segments, with the TRUE contact model of every
+//! segment given (the automatic segmentation is the pipeline's): on `cube_in_corner`
+//! (gains only) and `contact_loss` (gains, losses, free space), over 20 seeds each,
+//! SNIS (eq. 23, m = 6, boundary 0.5 %) never fires inside a contact or free-space
+//! segment. The filter runs as `examples/snis_truth.rs` runs it (the paper's noise ×
+//! 5 / × 50, friction, frozen transients, the V-A prior for each new EC, the true
+//! model's projection as linearisation point), with the sign constraints moment
+//! matched and re-linearised after each of the first 60 updates of every formation.
+//!
+//! With the default equality for the sign constraints, the same run fires on 99 of the
+//! cube's 85 180 in-segment samples (confident, wrong in-face vertex positions); with
+//! moment matching on the default schedule, on 35 (one seed whose new vertex is thrown
+//! to the wrong side early in e-f). The other half of the requirement, every gain
+//! detected within 6 samples after its transient, is not met: the measured misses are
+//! printed (13 of the 20 CF4 → CF5 gains, which come with the cube at rest).
+
+#[path = "truth_support/snis.rs"]
+mod snis;
+use snis::{median, run, Opts, Tally};
+
+#[test]
+fn snis_never_fires_inside_a_segment_with_the_true_model() {
+    let opts = Opts {
+        moment_matching: true,
+        dense: 60,
+        verbose: false,
+    };
+    for name in ["cube_in_corner", "contact_loss"] {
+        let mut t = Tally::default();
+        for seed in 0..20 {
+            run(name, seed, &mut t, &opts);
+        }
+        println!(
+            "{name}: {} fires in {} in-segment samples (worst SNIS/boundary {:.2} at {}); \
+             {} of {} transitions missed within 6 samples after the transient {:?} \
+             (worst delay {}, {} within 6 of the start)",
+            t.fires,
+            t.tested,
+            t.worst_ratio,
+            t.where_worst,
+            t.missed,
+            t.transitions,
+            t.missed_at,
+            t.worst_delay,
+            t.missed_from_start
+        );
+        for (k, (res2, fr2, n)) in &t.rms {
+            println!(
+                "  {k}: force residual RMS {:.2} N, friction RMS {:.2} N",
+                (res2 / *n as f64).sqrt(),
+                (fr2 / *n as f64).sqrt()
+            );
+        }
+        for ((form, v), l) in &t.vertices {
+            println!(
+                "  {form} {v}: median error {:.1} mm",
+                median(l.iter().map(|x| x.0).collect()) * 1e3
+            );
+        }
+        // Enough samples were tested: every contact and free-space sample of 20 runs.
+        assert!(
+            t.tested > 40_000,
+            "{name}: only {} samples tested",
+            t.tested
+        );
+        assert!(
+            t.transitions >= 100,
+            "{name}: {} transitions",
+            t.transitions
+        );
+        assert_eq!(t.fires, 0, "{name}: SNIS fired inside segments");
+    }
+}
