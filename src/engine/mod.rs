@@ -51,7 +51,7 @@ use crate::filter::iekf::{
     CfLift, Information, Normalisation, Projection, ProjectionConfig,
 };
 use crate::filter::nmskf::{
-    default_prior_cov, relinearise_due, LiftedPosterior, Nmskf, NmskfConfig,
+    default_prior_cov, relinearise_due_dense, LiftedPosterior, Nmskf, NmskfConfig, SignUpdate,
 };
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
@@ -128,6 +128,16 @@ pub struct EngineConfig {
     /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
     /// formations nor helped the recognition).
     pub second_order: bool,
+    /// How the NMSKF processes an active sign constraint ([`NmskfConfig::sign_update`]).
+    /// The default equality: with moment matching the NMSKF's vertices are nearer the
+    /// truth (`examples/snis_truth`), but the hypothesis selection was built on the
+    /// equality and its decisions get worse (over 40 `cube_in_corner` seeds, with
+    /// `dense_relinearisation = 60`: clean runs 35 → 22, the paper's counts 36 → 31).
+    pub sign_update: SignUpdate,
+    /// Re-linearise the selected model after each of the first this many updates of a
+    /// CF as well ([`relinearise_due_dense`]); 0 keeps the NMSKF's schedule
+    /// ([`relinearise_due`](crate::filter::nmskf::relinearise_due)).
+    pub dense_relinearisation: usize,
     /// Weight `ρ` of the geometric information that does not come from the pose
     /// equations (see [`Information::discount_wrench`]): the IEKF projections and
     /// their evidence use `Λ_pose + ρ (Λ − Λ_pose)`. The pose equations are exact in
@@ -222,6 +232,8 @@ impl Default for EngineConfig {
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
+            sign_update: SignUpdate::Equality,
+            dense_relinearisation: 0,
             likelihood_tempering: 1.0,
             wrench_information: 0.3,
             covariance_wrench_information: 0.0,
@@ -1277,7 +1289,7 @@ impl<'a> Engine<'a> {
 
     /// Re-project the selected model (no comparison) and re-linearise the NMSKF at its
     /// estimate: the cheap half of a re-selection, run often while a new CF's
-    /// estimates still move ([`relinearise_due`]).
+    /// estimates still move ([`relinearise_due`](crate::filter::nmskf::relinearise_due)).
     fn refresh(&self, cf: &mut Cf) -> Result<(), FilterError> {
         if cf.nmskf.n_contacts() == 0 || !cf.decided {
             return Ok(());
@@ -1698,6 +1710,7 @@ pub fn run(
     let mut ncfg = NmskfConfig::new(noise);
     ncfg.friction = cfg.friction;
     ncfg.second_order = cfg.second_order;
+    ncfg.sign_update = cfg.sign_update;
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     ncfg.track_pose_information = cfg.wrench_information < 1.0;
     let mut cf = Cf::new(free, Nmskf::new(ncfg)?);
@@ -1835,7 +1848,7 @@ pub fn run(
         let interval = cfg
             .reevaluate_every
             .max((cfg.reevaluate_growth * age as f64) as usize);
-        if relinearise_due(age) && since_eval < interval {
+        if relinearise_due_dense(age, cfg.dense_relinearisation) && since_eval < interval {
             eng.refresh(&mut cf)?;
             undo.touched();
         }
