@@ -14,9 +14,11 @@
 //! detected within 6 samples after its transient, is not met: the measured misses are
 //! printed (13 of the 20 CF4 → CF5 gains, which come with the cube at rest).
 
+// The example prints the residual and vertex tables, which this test does not read.
+#[allow(dead_code)]
 #[path = "truth_support/snis.rs"]
 mod snis;
-use snis::{median, run, Opts, Tally};
+use snis::{run, Opts, Tally};
 
 #[test]
 fn snis_never_fires_inside_a_segment_with_the_true_model() {
@@ -44,19 +46,6 @@ fn snis_never_fires_inside_a_segment_with_the_true_model() {
             t.worst_delay,
             t.missed_from_start
         );
-        for (k, (res2, fr2, n)) in &t.rms {
-            println!(
-                "  {k}: force residual RMS {:.2} N, friction RMS {:.2} N",
-                (res2 / *n as f64).sqrt(),
-                (fr2 / *n as f64).sqrt()
-            );
-        }
-        for ((form, v), l) in &t.vertices {
-            println!(
-                "  {form} {v}: median error {:.1} mm",
-                median(l.iter().map(|x| x.0).collect()) * 1e3
-            );
-        }
         // Enough samples were tested: every contact and free-space sample of 20 runs.
         assert!(
             t.tested > 40_000,
