@@ -32,7 +32,7 @@
 
 #[path = "../tests/truth_support/snis.rs"]
 mod snis;
-use snis::{median, run, Opts, Tally, M};
+use snis::{median, run, Opts, Tally};
 
 /// The command line: `--moment-matching`, `--dense N`, `--verbose`.
 fn opts() -> Opts {
@@ -58,19 +58,7 @@ fn check(name: &str) -> bool {
     for (seed, at) in &t.missed_at {
         println!("{name} seed {seed}: transition at {at} missed");
     }
-    println!(
-        "{name}: {} fires in {} samples inside segments (worst SNIS/boundary {:.2} at {}); \
-         {} of {} transitions missed within {M} samples after the transient (worst delay {}), \
-         {} within {M} samples of its start",
-        t.fires,
-        t.tested,
-        t.worst_ratio,
-        t.where_worst,
-        t.missed,
-        t.transitions,
-        t.worst_delay,
-        t.missed_from_start
-    );
+    println!("{}", t.summary(name));
     for (k, (res2, fr2, n)) in &t.rms {
         println!(
             "  {name} {k}: force residual RMS {:.2} N, friction RMS {:.2} N",

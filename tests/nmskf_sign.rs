@@ -11,48 +11,24 @@
 //! equality leaves v2 89–119 mm short of its true place with σ ≈ 1.5 mm on seeds 0–7,
 //! moment matching 16–46 mm with σ ≈ 6 mm, still too confident).
 
-use nalgebra::{DVector, Vector3};
-use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig, SignUpdate};
-use polyfeat::filter::{NoiseModel, PriorConfig};
-use polyfeat::model::init::vertex_face_from_wrench;
-use polyfeat::model::EcKind;
+use nalgebra::Vector3;
+use polyfeat::filter::nmskf::{NmskfConfig, SignUpdate};
+use polyfeat::filter::NoiseModel;
 use polyfeat::sim::{scenario, simulate};
 
 mod truth_support;
-use truth_support::relinearise;
+use truth_support::through_edge_face;
 
 /// v2's error along the edge (the gripper x axis) and its standard deviation after
 /// CF1 + CF2 of one seed.
 fn v2_after_edge_face(seed: u64, sign: SignUpdate) -> (f64, f64) {
     let s = scenario("cube_in_corner").expect("scenario");
     let sim = simulate(&s, seed).expect("simulate");
-    let segs: Vec<_> = sim.truth.contact_segments().cloned().collect();
-    assert_eq!(segs[1].formation, "e-f");
-    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
     cfg.friction = 0.2;
     cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     cfg.sign_update = sign;
-    let mut f = Nmskf::new(cfg).expect("filter");
-    let cf1 = sim.segment_samples(&segs[0]);
-    let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");
-    f.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
-        .expect("add v1");
-    for (k, smp) in cf1.iter().enumerate() {
-        f.update(smp).expect("update");
-        if relinearise_due(k + 1) {
-            relinearise(&mut f);
-        }
-    }
-    let n1 = &f.blocks()[0].lin;
-    let x2 = DVector::from_vec(vec![0.0, 0.0, 0.0, n1[3], n1[4], n1[5], 0.0]);
-    f.add_contact(EcKind::VertexFace, &x2, &pc).expect("add v2");
-    for (k, smp) in sim.segment_samples(&segs[1]).iter().enumerate() {
-        f.update(smp).expect("update");
-        if relinearise_due(k + 1) {
-            relinearise(&mut f);
-        }
-    }
+    let f = through_edge_face(&sim, cfg);
     let truth = Vector3::from(sim.truth.vertex("v2").expect("v2").position);
     let (v, c) = f.vertex_estimate(1).expect("v2 is a v-f block");
     assert!(v.iter().all(|x| x.is_finite()) && c.iter().all(|x| x.is_finite()));

@@ -33,18 +33,9 @@ fn snis_never_fires_inside_a_segment_with_the_true_model() {
             run(name, seed, &mut t, &opts);
         }
         println!(
-            "{name}: {} fires in {} in-segment samples (worst SNIS/boundary {:.2} at {}); \
-             {} of {} transitions missed within 6 samples after the transient {:?} \
-             (worst delay {}, {} within 6 of the start)",
-            t.fires,
-            t.tested,
-            t.worst_ratio,
-            t.where_worst,
-            t.missed,
-            t.transitions,
-            t.missed_at,
-            t.worst_delay,
-            t.missed_from_start
+            "{}; missed (seed, sample): {:?}",
+            t.summary(name),
+            t.missed_at
         );
         // Enough samples were tested: every contact and free-space sample of 20 runs.
         assert!(

@@ -18,18 +18,16 @@
 //! solution under which "same contact" wins (measured before the NNLS decomposition:
 //! log B(e-f : same contact) ≈ −7.5 on seeds 0–4).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::Vector3;
 use polyfeat::filter::iekf::{
     project, project_with_prior, CfLift, Information, Normalisation, ProjectionConfig,
 };
-use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
-use polyfeat::filter::{Equalities, NoiseModel, PriorConfig};
-use polyfeat::model::init::vertex_face_from_wrench;
-use polyfeat::model::EcKind;
-use polyfeat::sim::{scenario, simulate, SegmentKind};
+use polyfeat::filter::nmskf::NmskfConfig;
+use polyfeat::filter::{Equalities, NoiseModel};
+use polyfeat::sim::{scenario, simulate};
 
 mod truth_support;
-use truth_support::relinearise;
+use truth_support::through_edge_face;
 
 /// e-f: f2 = f1 (a, b, c, d) and v2 − v1 along the gripper x axis (equal y and z).
 fn edge_face() -> Equalities {
@@ -54,26 +52,12 @@ fn same_contact() -> Equalities {
     ])
 }
 
-fn relinearise_now(k: usize) -> bool {
-    relinearise_due(k + 1)
-}
-
 #[test]
 fn edge_face_beats_independent_and_same_vertex_in_cf2() {
     let s = scenario("cube_in_corner").expect("scenario");
-    let prior = PriorConfig::default();
-    let pc = default_prior_cov(EcKind::VertexFace, &prior);
     let mut worst = [f64::INFINITY; 3];
     for seed in 0..20 {
         let sim = simulate(&s, seed).expect("simulate");
-        let segs: Vec<_> = sim
-            .truth
-            .segments
-            .iter()
-            .filter(|g| g.kind == SegmentKind::Contact)
-            .cloned()
-            .collect();
-        assert_eq!(segs[1].formation, "e-f");
         let v1 = Vector3::from(sim.truth.vertex("v1").expect("v1").position);
         let v2 = Vector3::from(sim.truth.vertex("v2").expect("v2").position);
         // The test's e-f constraint assumes the edge v1–v2 is along the gripper x axis.
@@ -81,27 +65,7 @@ fn edge_face_beats_independent_and_same_vertex_in_cf2() {
         let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
         cfg.friction = 0.2;
         cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
-        let mut f = Nmskf::new(cfg).expect("filter");
-        let cf1 = sim.segment_samples(&segs[0]);
-        let x0 = vertex_face_from_wrench(&cf1[0].wrench, &cf1[0].pose, 1.0).expect("force");
-        f.add_contact(EcKind::VertexFace, &DVector::from_row_slice(&x0), &pc)
-            .expect("add v1");
-        for (k, smp) in cf1.iter().enumerate() {
-            f.update(smp).expect("update");
-            if relinearise_now(k) {
-                relinearise(&mut f);
-            }
-        }
-        // V-A prior of the new EC: p = 0, abc from the previous estimate, d = 0.
-        let n1 = &f.blocks()[0].lin;
-        let x2 = DVector::from_vec(vec![0.0, 0.0, 0.0, n1[3], n1[4], n1[5], 0.0]);
-        f.add_contact(EcKind::VertexFace, &x2, &pc).expect("add v2");
-        for (k, smp) in sim.segment_samples(&segs[1]).iter().enumerate() {
-            f.update(smp).expect("update");
-            if relinearise_now(k) {
-                relinearise(&mut f);
-            }
-        }
+        let f = through_edge_face(&sim, cfg);
         let post = f.posterior();
         let info = Information::from_posterior(&post).expect("information");
         let lift = CfLift::new(&post.kinds);

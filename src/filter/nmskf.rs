@@ -2240,9 +2240,8 @@ fn sign_moment_match(
         let sc2: f64 = g.iter().zip(hq).map(|(x, y)| x * y).sum();
         let g = &g[..];
         let sw2 = rdiag[q];
+        // A row that cannot be matched changes nothing, and is not recorded.
         if !(sc2 > 0.0 && sw2 >= 0.0 && sc2.is_finite() && mc.is_finite()) {
-            done.push((0.0, 0.0));
-            gains.extend_from_slice(g);
             continue;
         }
         let s2 = sc2 + sw2;
@@ -2253,8 +2252,6 @@ fn sign_moment_match(
         let step = lam / s;
         let beta = lam * (lam + z) / s2;
         if !(step.is_finite() && beta.is_finite()) || beta <= 0.0 {
-            done.push((0.0, 0.0));
-            gains.extend_from_slice(g);
             continue;
         }
         for (mi, gi) in mu.iter_mut().zip(g) {

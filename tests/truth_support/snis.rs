@@ -117,6 +117,25 @@ pub struct Tally {
 /// A vertex at a segment end: |error|, largest σ, NEES.
 pub type VertexEnd = (f64, f64, f64);
 
+impl Tally {
+    /// One line: the fires inside segments and the transitions missed.
+    pub fn summary(&self, name: &str) -> String {
+        format!(
+            "{name}: {} fires in {} samples inside segments (worst SNIS/boundary {:.2} at {}); \
+             {} of {} transitions missed within {M} samples after the transient (worst delay \
+             {}), {} within {M} samples of its start",
+            self.fires,
+            self.tested,
+            self.worst_ratio,
+            self.where_worst,
+            self.missed,
+            self.transitions,
+            self.worst_delay,
+            self.missed_from_start
+        )
+    }
+}
+
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
