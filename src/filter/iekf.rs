@@ -470,11 +470,15 @@ impl<'a> Stacked<'a> {
     }
     /// [`Stacked::eval`] restricted to the rows in `keep`.
     fn eval_rows(&mut self, x: &[f64], keep: &[usize]) -> (DVector<f64>, DMatrix<f64>) {
-        let (cv, cm) = self.eval(x);
-        if keep.len() == cv.len() {
-            return (cv, cm);
+        if keep.len() == self.m {
+            return self.eval(x);
         }
-        (cv.select_rows(keep), cm.select_rows(keep))
+        self.fill(x);
+        let (res, jac, n) = (&self.res, &self.jac, self.n_x);
+        (
+            DVector::from_fn(keep.len(), |r, _| res[keep[r]]),
+            DMatrix::from_fn(keep.len(), n, |r, c| jac[keep[r] * n + c]),
+        )
     }
     /// `Σ λ_r ∇²c_r` of the sets that provide their curvature into `h` (`lambda` over
     /// all stacked rows).
@@ -489,7 +493,9 @@ impl<'a> Stacked<'a> {
             o += l;
         }
     }
-    fn eval(&mut self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+    /// Every set's residuals and Jacobian at `x` into the buffers (rows stacked, the
+    /// Jacobian row-major).
+    fn fill(&mut self, x: &[f64]) {
         let mut o = 0;
         for s in &self.sets {
             let l = s.len();
@@ -500,6 +506,9 @@ impl<'a> Stacked<'a> {
             );
             o += l;
         }
+    }
+    fn eval(&mut self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        self.fill(x);
         (
             DVector::from_column_slice(&self.res),
             DMatrix::from_row_slice(self.m, self.n_x, &self.jac),
@@ -665,12 +674,28 @@ fn null_basis(c: &DMatrix<f64>, tol: f64) -> DMatrix<f64> {
 /// selected at each step), until `|c| < tol` or after `steps` steps.
 fn onto_manifold(
     st: &mut Stacked,
-    mut y: DVector<f64>,
+    y: DVector<f64>,
     keep: Option<&[usize]>,
     steps: usize,
     tol: f64,
     rank_tol: f64,
 ) -> DVector<f64> {
+    onto_manifold_evaluated(st, y, keep, steps, tol, rank_tol).0
+}
+
+/// Constraint values `c` and Jacobian `C` at a point.
+type Evaluated = (DVector<f64>, DMatrix<f64>);
+
+/// [`onto_manifold`], with the rows `keep` of `c` and `C` at the point returned where
+/// the last step evaluated them there (so that the caller need not evaluate again).
+fn onto_manifold_evaluated(
+    st: &mut Stacked,
+    mut y: DVector<f64>,
+    keep: Option<&[usize]>,
+    steps: usize,
+    tol: f64,
+    rank_tol: f64,
+) -> (DVector<f64>, Option<Evaluated>) {
     for _ in 0..steps {
         let (cv, cm) = match keep {
             Some(rows) => st.eval_rows(y.as_slice(), rows),
@@ -684,16 +709,16 @@ fn onto_manifold(
             }
         };
         if cv.amax() < tol {
-            break;
+            return (y, keep.map(|_| (cv, cm)));
         }
         let z = SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
         let next = &y - cm.transpose() * z;
         if !next.iter().all(|v| v.is_finite()) {
-            break;
+            return (y, keep.map(|_| (cv, cm)));
         }
         y = next;
     }
-    y
+    (y, None)
 }
 
 /// Rank of the Jacobian of a constraint set at `x`.
@@ -760,6 +785,30 @@ struct Minimum {
     converged: bool,
 }
 
+/// A lift evaluated at a point: `g(x)` and its Jacobian (row-major).
+struct Lifted {
+    at: Option<DVector<f64>>,
+    g: Vec<f64>,
+    jg: Vec<f64>,
+}
+
+impl Lifted {
+    /// `g(x)` and its Jacobian, evaluated unless they are already at `x` (bit for bit).
+    fn eval(&mut self, lift: &dyn Lift, x: &DVector<f64>) -> (&[f64], &[f64]) {
+        let same = self.at.as_ref().is_some_and(|a| {
+            a.len() == x.len()
+                && a.iter()
+                    .zip(x.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+        });
+        if !same {
+            lift.eval(x.as_slice(), &mut self.g, &mut self.jg);
+            self.at = Some(x.clone());
+        }
+        (&self.g, &self.jg)
+    }
+}
+
 /// Minimise `F(x) = ½ gᵀΛg − ηᵀg + ½ (x − x₀)ᵀ P₀⁻¹ (x − x₀)` on `c(x) = 0` by
 /// constrained Gauss–Newton. With `lambda = None` only the prior term is used.
 fn minimise(
@@ -773,48 +822,53 @@ fn minimise(
     let nx = lift.n_x();
     let nl = lift.n_lift();
     let blocks = lift.blocks();
-    let mut g = vec![0.0; nl];
-    let mut jg = vec![0.0; nl * nx];
-    let objective =
-        |x: &DVector<f64>, g: &mut [f64], jg: &mut [f64]| -> (f64, DVector<f64>, DMatrix<f64>) {
-            let dx = x - &info.prior_x;
-            let mut f = 0.5 * dx.dot(&(&info.prior_info * &dx));
-            let mut grad = &info.prior_info * &dx;
-            let mut hess = info.prior_info.clone();
-            if data {
-                lift.eval(x.as_slice(), g, jg);
-                let gv = DVector::from_column_slice(g);
-                let jm = DMatrix::from_row_slice(nl, nx, jg);
-                let lg = &info.lambda * &gv;
-                f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
-                grad += jm.transpose() * (lg - &info.eta);
-                match &blocks {
-                    // Jᵀ Λ J with a block-diagonal J (one block per EC): Λ J one
-                    // column block at a time, then Jᵀ (Λ J) one row block at a time.
-                    Some(bl) => {
-                        let mut lj = DMatrix::zeros(nl, nx);
-                        for &[ox, np, ol, nb] in bl {
-                            lj.columns_mut(ox, np).copy_from(
-                                &(info.lambda.columns(ol, nb) * jm.view((ol, ox), (nb, np))),
-                            );
-                        }
-                        for &[ox, np, ol, nb] in bl {
-                            let rows = jm.view((ol, ox), (nb, np)).transpose() * lj.rows(ol, nb);
-                            let mut hr = hess.rows_mut(ox, np);
-                            hr += rows;
-                        }
+    // The lift `g(x)` and its Jacobian, and the point they were evaluated at (the line
+    // search's last evaluation is the next iteration's point).
+    let mut lifted = Lifted {
+        at: None,
+        g: vec![0.0; nl],
+        jg: vec![0.0; nl * nx],
+    };
+    let objective = |x: &DVector<f64>, lifted: &mut Lifted| -> (f64, DVector<f64>, DMatrix<f64>) {
+        let dx = x - &info.prior_x;
+        let pdx = &info.prior_info * &dx;
+        let mut f = 0.5 * dx.dot(&pdx);
+        let mut grad = pdx;
+        let mut hess = info.prior_info.clone();
+        if data {
+            let (g, jg) = lifted.eval(lift, x);
+            let gv = DVector::from_column_slice(g);
+            let jm = DMatrix::from_row_slice(nl, nx, jg);
+            let lg = &info.lambda * &gv;
+            f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
+            grad += jm.transpose() * (lg - &info.eta);
+            match &blocks {
+                // Jᵀ Λ J with a block-diagonal J (one block per EC): Λ J one
+                // column block at a time, then Jᵀ (Λ J) one row block at a time.
+                Some(bl) => {
+                    let mut lj = DMatrix::zeros(nl, nx);
+                    for &[ox, np, ol, nb] in bl {
+                        lj.columns_mut(ox, np).copy_from(
+                            &(info.lambda.columns(ol, nb) * jm.view((ol, ox), (nb, np))),
+                        );
                     }
-                    None => hess += jm.transpose() * &info.lambda * &jm,
+                    for &[ox, np, ol, nb] in bl {
+                        let rows = jm.view((ol, ox), (nb, np)).transpose() * lj.rows(ol, nb);
+                        let mut hr = hess.rows_mut(ox, np);
+                        hr += rows;
+                    }
                 }
+                None => hess += jm.transpose() * &info.lambda * &jm,
             }
-            (f, grad, hess)
-        };
+        }
+        (f, grad, hess)
+    };
     // The objective's value alone, for the line search.
-    let value = |x: &DVector<f64>, g: &mut [f64], jg: &mut [f64]| -> f64 {
+    let value = |x: &DVector<f64>, lifted: &mut Lifted| -> f64 {
         let dx = x - &info.prior_x;
         let mut f = 0.5 * dx.dot(&(&info.prior_info * &dx));
         if data {
-            lift.eval(x.as_slice(), g, jg);
+            let (g, _) = lifted.eval(lift, x);
             let gv = DVector::from_column_slice(g);
             f += 0.5 * gv.dot(&(&info.lambda * &gv)) - info.eta.dot(&gv);
         }
@@ -836,10 +890,14 @@ fn minimise(
     let mut rho = 0.0_f64;
     let mut damping = 0.0_f64;
     let mut lam_full: Option<Vec<f64>> = None;
+    // `c` and `C` at the accepted point, as its restoration evaluated them.
+    let mut c_at_x: Option<Evaluated> = None;
     for it in 0..cfg.max_iterations {
         iterations = it + 1;
-        let (f, grad, hess) = objective(&x, &mut g, &mut jg);
-        let (cv, cm) = st.eval_rows(x.as_slice(), &keep);
+        let (f, grad, hess) = objective(&x, &mut lifted);
+        let (cv, cm) = c_at_x
+            .take()
+            .unwrap_or_else(|| st.eval_rows(x.as_slice(), &keep));
         // Constrained Gauss–Newton step through the Schur complement of the KKT
         // system: δ = −H⁻¹(∇F + Cᵀλ), (C H⁻¹ Cᵀ) λ = c − C H⁻¹ ∇F, with a
         // pseudo-inverse so that redundant constraints (e.g. f2 = f1 with both
@@ -899,8 +957,11 @@ fn minimise(
         // curved constraints, and the merit then rejected them. Down to 1e-11, a
         // decade inside the convergence test's 1e-10 (at 1e-13 the last Newton step
         // of each restoration only polished round-off).
-        let restore = |y: DVector<f64>, st: &mut Stacked| -> DVector<f64> {
-            onto_manifold(st, y, Some(&keep), 6, 1e-11, cfg.rank_tol)
+        let restore = |y: DVector<f64>, st: &mut Stacked| {
+            let (y, evaluated) =
+                onto_manifold_evaluated(st, y, Some(&keep), 6, 1e-11, cfg.rank_tol);
+            let c = evaluated.unwrap_or_else(|| st.eval_rows(y.as_slice(), &keep));
+            (y, c)
         };
         // The step is accepted on the exact-penalty merit F + ρ‖c‖₁ (ρ above the
         // multipliers), so that an infeasible iterate cannot run away. A rejected
@@ -922,13 +983,14 @@ fn minimise(
             if backtracking {
                 step *= 0.5;
             }
-            x_new = restore(&x + &delta * step, st);
-            let (cy, _) = st.eval_rows(x_new.as_slice(), &keep);
-            let m_new =
-                value(&x_new, &mut g, &mut jg) + rho * cy.iter().map(|v| v.abs()).sum::<f64>();
+            let (y, c_new) = restore(&x + &delta * step, st);
+            x_new = y;
+            let cy = &c_new.0;
+            let m_new = value(&x_new, &mut lifted) + rho * cy.iter().map(|v| v.abs()).sum::<f64>();
             let m0 = m_ref(rho);
             if m_new.is_finite() && m_new <= m0 + 1e-9 * (1.0 + m0.abs()) {
                 accepted = true;
+                c_at_x = Some(c_new);
                 if !backtracking {
                     // A step that the quadratic model predicted well lowers the damping.
                     let predicted = -grad.dot(&delta) - 0.5 * delta.dot(&(&hess * &delta));
@@ -977,7 +1039,7 @@ fn minimise(
     // reductions' own curvature being unknown, equivalent models — v5 in the plane
     // through v1, v2 or v3 perpendicular to ez, the same plane once f-f holds —
     // differed by thousands of nats where the multipliers were large.)
-    let (f, _, hess) = objective(&x, &mut g, &mut jg);
+    let (f, _, hess) = objective(&x, &mut lifted);
     let (cv, cm) = st.eval(x.as_slice());
     // The rows left out must hold with the others (they do where they were redundant).
     converged &= cv.amax() < 1e-8;
