@@ -910,20 +910,19 @@ fn minimise(
         // iterations on average, 123 of 977 hit the cap; now 11.7, 23 of 614). Where
         // it makes H indefinite, the Gauss–Newton H alone.
         // (The factor that proves it positive definite is the undamped step's.)
-        let (hl, hl_factor) = match &lam_full {
-            Some(l) => {
-                let mut h = hess.clone();
-                st.add_curvature(x.as_slice(), l, &mut h);
-                match h.clone().cholesky() {
-                    Some(c) => (h, Some(c)),
-                    None => (hess.clone(), None),
-                }
-            }
-            None => (hess.clone(), None),
+        let curved = lam_full.as_ref().and_then(|l| {
+            let mut h = hess.clone();
+            st.add_curvature(x.as_slice(), l, &mut h);
+            h.clone().cholesky().map(|c| (h, c))
+        });
+        let (hl, hl_factor) = match &curved {
+            Some((h, c)) => (h, Some(c)),
+            None => (&hess, None),
         };
         let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>), FilterError> {
-            let hc = match (&hl_factor, damping > 0.0) {
-                (Some(c), false) => c.clone(),
+            let damped;
+            let hc = match (hl_factor, damping > 0.0) {
+                (Some(c), false) => c,
                 _ => {
                     let mut h = hl.clone();
                     if damping > 0.0 {
@@ -931,10 +930,11 @@ fn minimise(
                             h[(i, i)] *= 1.0 + damping;
                         }
                     }
-                    h.cholesky().ok_or(FilterError::NotPositiveDefinite {
+                    damped = h.cholesky().ok_or(FilterError::NotPositiveDefinite {
                         what: "IEKF information",
                         dim: nx,
-                    })?
+                    })?;
+                    &damped
                 }
             };
             // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
