@@ -1788,20 +1788,7 @@ impl Nmskf {
                 }
                 finite &= pm[j + j * n].is_finite();
             }
-            // (In tiles, so that the strided writes stay in cache; the entries above
-            // the diagonal are checked on the way.)
-            const TILE: usize = 16;
-            for jb in (0..n).step_by(TILE) {
-                for ib in (0..=jb).step_by(TILE) {
-                    for j in jb..(jb + TILE).min(n) {
-                        for i in ib..(ib + TILE).min(j) {
-                            let v = pm[i + j * n];
-                            finite &= v.is_finite();
-                            pm[j + i * n] = v;
-                        }
-                    }
-                }
-            }
+            finite &= mirror_upper(pm, n);
             if !finite || !mus.iter().all(|v| v.is_finite()) {
                 return Err(FilterError::NonFinite {
                     what: "NMSKF estimate",
@@ -2170,8 +2157,6 @@ fn decompose_ls(
     Some(6 - c)
 }
 
-/// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
-/// triangle is overwritten with `L` (`A = L Lᵀ`). False if `A` is not positive definite.
 /// The unilateral constraints (eqs. 5–7) of the sign rows `mt..m` as probit factors,
 /// by moment matching (assumed density filtering, one row after the other).
 ///
@@ -2294,6 +2279,52 @@ fn inverse_mills(z: f64) -> f64 {
     pdf / cdf
 }
 
+/// Copies the upper triangle of `P` (column-major `n × n`) into the lower one; false if
+/// an entry above the diagonal is not finite. Two columns at a time: each pair of
+/// entries `(i, j), (i, j + 1)` lands side by side in column `i`.
+fn mirror_upper(p: &mut [f64], n: usize) -> bool {
+    let mut finite = true;
+    let mut j = 1;
+    while j + 2 <= n {
+        let (left, right) = p.split_at_mut(j * n);
+        let (cj, cj1) = right[..2 * n].split_at_mut(n);
+        finite &= all_finite(&cj[..j]) & all_finite(&cj1[..=j]);
+        for (d, (a, b)) in left.chunks_exact_mut(n).zip(cj[..j].iter().zip(&cj1[..j])) {
+            d[j] = *a;
+            d[j + 1] = *b;
+        }
+        cj[j + 1] = cj1[j];
+        j += 2;
+    }
+    if j < n {
+        let (left, right) = p.split_at_mut(j * n);
+        let cj = &right[..j];
+        finite &= all_finite(cj);
+        for (d, a) in left.chunks_exact_mut(n).zip(cj) {
+            d[j] = *a;
+        }
+    }
+    finite
+}
+
+/// Whether every element is finite. `0 · x` is zero for a finite `x` and NaN otherwise;
+/// four independent sums of it (which cannot overflow) stay zero exactly when all are.
+fn all_finite(xs: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = xs.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            acc[l] += c[l] * 0.0;
+        }
+    }
+    for x in chunks.remainder() {
+        acc[0] += x * 0.0;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) == 0.0
+}
+
+/// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
+/// triangle is overwritten with `L` (`A = L Lᵀ`). False if `A` is not positive definite.
 fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
     for j in 0..m {
         let mut d = a[j + j * m];
