@@ -1697,65 +1697,16 @@ impl Nmskf {
             }
             let pm = p.as_mut_slice();
             let v = &sc.ph[..];
+            let col = |q: usize| &v[q * n..(q + 1) * n];
             let mut r = 0;
             while r + 4 <= mt {
-                let (v0, v1, v2, v3) = (
-                    &v[r * n..(r + 1) * n],
-                    &v[(r + 1) * n..(r + 2) * n],
-                    &v[(r + 2) * n..(r + 3) * n],
-                    &v[(r + 3) * n..(r + 4) * n],
-                );
-                for j in 0..n {
-                    let (a0, a1, a2, a3) = (v0[j], v1[j], v2[j], v3[j]);
-                    let pc = &mut pm[j * n..j * n + j + 1];
-                    let it = pc
-                        .iter_mut()
-                        .zip(&v0[..=j])
-                        .zip(&v1[..=j])
-                        .zip(&v2[..=j])
-                        .zip(&v3[..=j]);
-                    for ((((pi, b0), b1), b2), b3) in it {
-                        *pi -= b0 * a0 + b1 * a1 + b2 * a2 + b3 * a3;
-                    }
-                }
+                downdate_upper::<4>(pm, n, [col(r), col(r + 1), col(r + 2), col(r + 3)]);
                 r += 4;
             }
             match mt - r {
-                3 => {
-                    let (v0, v1, v2) = (
-                        &v[r * n..(r + 1) * n],
-                        &v[(r + 1) * n..(r + 2) * n],
-                        &v[(r + 2) * n..(r + 3) * n],
-                    );
-                    for j in 0..n {
-                        let (a0, a1, a2) = (v0[j], v1[j], v2[j]);
-                        let pc = &mut pm[j * n..j * n + j + 1];
-                        let it = pc.iter_mut().zip(&v0[..=j]).zip(&v1[..=j]).zip(&v2[..=j]);
-                        for (((pi, b0), b1), b2) in it {
-                            *pi -= b0 * a0 + b1 * a1 + b2 * a2;
-                        }
-                    }
-                }
-                2 => {
-                    let (v0, v1) = (&v[r * n..(r + 1) * n], &v[(r + 1) * n..(r + 2) * n]);
-                    for j in 0..n {
-                        let (a0, a1) = (v0[j], v1[j]);
-                        let pc = &mut pm[j * n..j * n + j + 1];
-                        for ((pi, b0), b1) in pc.iter_mut().zip(&v0[..=j]).zip(&v1[..=j]) {
-                            *pi -= b0 * a0 + b1 * a1;
-                        }
-                    }
-                }
-                1 => {
-                    let v0 = &v[r * n..(r + 1) * n];
-                    for j in 0..n {
-                        let a0 = v0[j];
-                        let pc = &mut pm[j * n..j * n + j + 1];
-                        for (pi, vi) in pc.iter_mut().zip(&v0[..=j]) {
-                            *pi -= vi * a0;
-                        }
-                    }
-                }
+                3 => downdate_upper::<3>(pm, n, [col(r), col(r + 1), col(r + 2)]),
+                2 => downdate_upper::<2>(pm, n, [col(r), col(r + 1)]),
+                1 => downdate_upper::<1>(pm, n, [col(r)]),
                 _ => {}
             }
             // Active sign constraints (eqs. 5–7), after the tested rows: each is the
@@ -2321,6 +2272,47 @@ fn all_finite(xs: &[f64]) -> bool {
         acc[0] += x * 0.0;
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) == 0.0
+}
+
+/// `P ← P − Σ_r v_r v_rᵀ` on the upper triangle of `P` (column-major `n × n`), each
+/// entry as `p_ij − (v_0i v_0j + v_1i v_1j + …)` summed in the order of the rows. Two
+/// columns at a time: the elements `v_ri` they share are loaded once.
+fn downdate_upper<const R: usize>(p: &mut [f64], n: usize, v: [&[f64]; R]) {
+    let v = v.map(|vr| &vr[..n]);
+    let entry = |i: usize, a: &[f64; R]| {
+        let mut s = v[0][i] * a[0];
+        for q in 1..R {
+            s += v[q][i] * a[q];
+        }
+        s
+    };
+    let mut j = 0;
+    while j + 2 <= n {
+        let a: [f64; R] = std::array::from_fn(|q| v[q][j]);
+        let b: [f64; R] = std::array::from_fn(|q| v[q][j + 1]);
+        let (c0, c1) = p[j * n..(j + 2) * n].split_at_mut(n);
+        let len = j + 1;
+        let (c0, c1) = (&mut c0[..len], &mut c1[..len + 1]);
+        let vs = v.map(|vr| &vr[..len]);
+        for i in 0..len {
+            let mut s0 = vs[0][i] * a[0];
+            let mut s1 = vs[0][i] * b[0];
+            for q in 1..R {
+                s0 += vs[q][i] * a[q];
+                s1 += vs[q][i] * b[q];
+            }
+            c0[i] -= s0;
+            c1[i] -= s1;
+        }
+        c1[len] -= entry(len, &b);
+        j += 2;
+    }
+    if j < n {
+        let a: [f64; R] = std::array::from_fn(|q| v[q][j]);
+        for (i, pi) in p[j * n..j * n + j + 1].iter_mut().enumerate() {
+            *pi -= entry(i, &a);
+        }
+    }
 }
 
 /// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
