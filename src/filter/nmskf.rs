@@ -1557,38 +1557,37 @@ impl Nmskf {
             }
         }
         // P Hᵀ: a pose row touches its block only; the dense wrench rows share each
-        // column of P (one pass over P for all of them).
-        sc.ph.clear();
+        // column of P (one pass over P for three of them). Every entry is written, so
+        // the buffer is not cleared first.
         sc.ph.resize(n * m, 0.0);
         {
             let pm = p.as_slice();
+            let h = &sc.h[..];
+            let (pose_cols, mut wcols) = sc.ph.split_at_mut(k * n);
             for r in 0..k {
-                let (a0, a1) = sc.span[r];
-                let col = &mut sc.ph[r * n..(r + 1) * n];
-                for j in a0..a1 {
-                    let hj = sc.h[r * n + j];
-                    if hj == 0.0 {
-                        continue;
-                    }
-                    let pc = &pm[j * n..(j + 1) * n];
-                    for (ci, pi) in col.iter_mut().zip(pc) {
-                        *ci += pi * hj;
-                    }
-                }
+                let col = &mut pose_cols[r * n..(r + 1) * n];
+                p_times_rows::<1>(pm, n, [&h[r * n..(r + 1) * n]], sc.span[r], [col]);
             }
-            let (_, wcols) = sc.ph.split_at_mut(k * n);
-            for j in 0..n {
-                let pc = &pm[j * n..(j + 1) * n];
-                for r in 0..nd {
-                    let hj = sc.h[(k + r) * n + j];
-                    if hj == 0.0 {
-                        continue;
+            let mut r = k;
+            while r < m {
+                let rows = |q: usize| &h[(r + q) * n..(r + q + 1) * n];
+                match m - r {
+                    1 => {
+                        p_times_rows::<1>(pm, n, [rows(0)], (0, n), [&mut wcols[..n]]);
                     }
-                    let col = &mut wcols[r * n..(r + 1) * n];
-                    for (ci, pi) in col.iter_mut().zip(pc) {
-                        *ci += pi * hj;
+                    2 => {
+                        let (c0, c1) = wcols[..2 * n].split_at_mut(n);
+                        p_times_rows::<2>(pm, n, [rows(0), rows(1)], (0, n), [c0, c1]);
+                    }
+                    _ => {
+                        let (c0, rest) = wcols[..3 * n].split_at_mut(n);
+                        let (c1, c2) = rest.split_at_mut(n);
+                        p_times_rows::<3>(pm, n, [rows(0), rows(1), rows(2)], (0, n), [c0, c1, c2]);
                     }
                 }
+                let done = (m - r).min(3);
+                wcols = &mut std::mem::take(&mut wcols)[done * n..];
+                r += done;
             }
         }
         // The sign rows' own noise (the diagonal of R_eff), for their moment matching.
@@ -2311,6 +2310,63 @@ fn downdate_upper<const R: usize>(p: &mut [f64], n: usize, v: [&[f64]; R]) {
         let a: [f64; R] = std::array::from_fn(|q| v[q][j]);
         for (i, pi) in p[j * n..j * n + j + 1].iter_mut().enumerate() {
             *pi -= entry(i, &a);
+        }
+    }
+}
+
+/// `out_r = P h_rᵀ` for `R` rows `h_r` of length `n` that are zero outside the columns
+/// `j0..j1` (`P` column-major `n × n`). Each entry is summed over `j` in ascending order
+/// from zero, skipping the zero elements of `h_r`: the sums of adding `P[:, j] h_rj`
+/// column by column, bit for bit. Eight entries of every row are kept in registers
+/// while the columns are read, so each column of `P` is loaded once for the `R` rows and
+/// no partial sum goes through memory.
+fn p_times_rows<const R: usize>(
+    p: &[f64],
+    n: usize,
+    h: [&[f64]; R],
+    (j0, j1): (usize, usize),
+    out: [&mut [f64]; R],
+) {
+    const L: usize = 8;
+    if n == 0 {
+        return;
+    }
+    let w = j1 - j0;
+    let h = h.map(|hr| &hr[j0..j1]);
+    let p = &p[j0 * n..j1 * n];
+    let mut i0 = 0;
+    while i0 + L <= n {
+        let mut acc = [[0.0f64; L]; R];
+        for (jj, pc) in p.chunks_exact(n).enumerate().take(w) {
+            let pc: &[f64; L] = pc[i0..i0 + L].try_into().unwrap();
+            for r in 0..R {
+                let hj = h[r][jj];
+                if hj == 0.0 {
+                    continue;
+                }
+                for l in 0..L {
+                    acc[r][l] += pc[l] * hj;
+                }
+            }
+        }
+        for r in 0..R {
+            out[r][i0..i0 + L].copy_from_slice(&acc[r]);
+        }
+        i0 += L;
+    }
+    for i in i0..n {
+        let mut acc = [0.0f64; R];
+        for (jj, pc) in p.chunks_exact(n).enumerate().take(w) {
+            let pij = pc[i];
+            for r in 0..R {
+                let hj = h[r][jj];
+                if hj != 0.0 {
+                    acc[r] += pij * hj;
+                }
+            }
+        }
+        for r in 0..R {
+            out[r][i] = acc[r];
         }
     }
 }
