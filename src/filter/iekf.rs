@@ -41,7 +41,7 @@
 use super::nmskf::{LiftedPosterior, PriorInverse};
 use super::{Constraints, FilterError};
 use crate::model::EcKind;
-use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use nalgebra::{DMatrix, DMatrixView, DVector, SymmetricEigen};
 
 /// A lift `x′ = g(x)` with its Jacobian.
 pub trait Lift {
@@ -711,8 +711,9 @@ fn onto_manifold_evaluated(
         if cv.amax() < tol {
             return (y, keep.map(|_| (cv, cm)));
         }
-        let z = SymSolve::new(&(&cm * cm.transpose()), 1e-12).solve(&cv);
-        let next = &y - cm.transpose() * z;
+        let cmt = cm.transpose();
+        let z = SymSolve::new(&(&cm * &cmt), 1e-12).solve(&cv);
+        let next = &y - &cmt * z;
         if !next.iter().all(|v| v.is_finite()) {
             return (y, keep.map(|_| (cv, cm)));
         }
@@ -838,10 +839,13 @@ fn minimise(
         if data {
             let (g, jg) = lifted.eval(lift, x);
             let gv = DVector::from_column_slice(g);
-            let jm = DMatrix::from_row_slice(nl, nx, jg);
+            // The row-major Jacobian read as `J` (row stride n_x) and as `Jᵀ`
+            // (column-major), without copies: the products read the same entries.
+            let jm = DMatrixView::from_slice_with_strides(jg, nl, nx, nx, 1);
+            let jt = DMatrixView::from_slice(jg, nx, nl);
             let lg = &info.lambda * &gv;
             f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
-            grad += jm.transpose() * (lg - &info.eta);
+            grad += jt * (lg - &info.eta);
             match &blocks {
                 // Jᵀ Λ J with a block-diagonal J (one block per EC): Λ J one
                 // column block at a time, then Jᵀ (Λ J) one row block at a time.
@@ -853,12 +857,15 @@ fn minimise(
                         );
                     }
                     for &[ox, np, ol, nb] in bl {
-                        let rows = jm.view((ol, ox), (nb, np)).transpose() * lj.rows(ol, nb);
+                        let rows = jt.view((ox, ol), (np, nb)) * lj.rows(ol, nb);
                         let mut hr = hess.rows_mut(ox, np);
                         hr += rows;
                     }
                 }
-                None => hess += jm.transpose() * &info.lambda * &jm,
+                None => {
+                    let jm = jm.into_owned();
+                    hess += jm.transpose() * &info.lambda * &jm
+                }
             }
         }
         (f, grad, hess)
@@ -919,6 +926,8 @@ fn minimise(
             Some((h, c)) => (h, Some(c)),
             None => (&hess, None),
         };
+        // `Cᵀ`, for every solve of this iteration.
+        let cmt = cm.transpose();
         let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>), FilterError> {
             let damped;
             let hc = match (hl_factor, damping > 0.0) {
@@ -941,11 +950,12 @@ fn minimise(
             let mut lg = grad.clone();
             hc.l_dirty().solve_lower_triangular_mut(&mut lg);
             Ok(if cm.nrows() > 0 {
-                let mut b = cm.transpose();
+                let mut b = cmt.clone();
                 hc.l_dirty().solve_lower_triangular_mut(&mut b);
-                let schur = b.transpose() * &b;
-                let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - b.transpose() * &lg));
-                (-hc.solve(&(&grad + cm.transpose() * &lam)), lam)
+                let bt = b.transpose();
+                let schur = &bt * &b;
+                let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - &bt * &lg));
+                (-hc.solve(&(&grad + &cmt * &lam)), lam)
             } else {
                 (-hc.solve(&grad), DVector::zeros(0))
             })
