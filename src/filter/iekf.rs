@@ -791,6 +791,9 @@ struct Lifted {
     at: Option<DVector<f64>>,
     g: Vec<f64>,
     jg: Vec<f64>,
+    /// `Λ g(x)` at the same point, once computed (the line search's value at the
+    /// accepted point, reused by the next iteration's objective there).
+    lg: Option<DVector<f64>>,
 }
 
 impl Lifted {
@@ -805,8 +808,24 @@ impl Lifted {
         if !same {
             lift.eval(x.as_slice(), &mut self.g, &mut self.jg);
             self.at = Some(x.clone());
+            self.lg = None;
         }
         (&self.g, &self.jg)
+    }
+
+    /// [`Lifted::eval`] and `Λ g(x)`, computed unless it is already at `x`.
+    fn eval_lg(
+        &mut self,
+        lift: &dyn Lift,
+        x: &DVector<f64>,
+        lambda: &DMatrix<f64>,
+    ) -> (&[f64], &[f64], &DVector<f64>) {
+        self.eval(lift, x);
+        if self.lg.is_none() {
+            self.lg = Some(lambda * DVector::from_column_slice(&self.g));
+        }
+        let lg = self.lg.as_ref().expect("just computed");
+        (&self.g, &self.jg, lg)
     }
 }
 
@@ -829,6 +848,7 @@ fn minimise(
         at: None,
         g: vec![0.0; nl],
         jg: vec![0.0; nl * nx],
+        lg: None,
     };
     let objective = |x: &DVector<f64>, lifted: &mut Lifted| -> (f64, DVector<f64>, DMatrix<f64>) {
         let dx = x - &info.prior_x;
@@ -837,14 +857,13 @@ fn minimise(
         let mut grad = pdx;
         let mut hess = info.prior_info.clone();
         if data {
-            let (g, jg) = lifted.eval(lift, x);
+            let (g, jg, lg) = lifted.eval_lg(lift, x, &info.lambda);
             let gv = DVector::from_column_slice(g);
             // The row-major Jacobian read as `J` (row stride n_x) and as `Jᵀ`
             // (column-major), without copies: the products read the same entries.
             let jm = DMatrixView::from_slice_with_strides(jg, nl, nx, nx, 1);
             let jt = DMatrixView::from_slice(jg, nx, nl);
-            let lg = &info.lambda * &gv;
-            f += 0.5 * gv.dot(&lg) - info.eta.dot(&gv);
+            f += 0.5 * gv.dot(lg) - info.eta.dot(&gv);
             grad += jt * (lg - &info.eta);
             match &blocks {
                 // Jᵀ Λ J with a block-diagonal J (one block per EC): Λ J one
@@ -875,9 +894,9 @@ fn minimise(
         let dx = x - &info.prior_x;
         let mut f = 0.5 * dx.dot(&(&info.prior_info * &dx));
         if data {
-            let (g, _) = lifted.eval(lift, x);
+            let (g, _, lg) = lifted.eval_lg(lift, x, &info.lambda);
             let gv = DVector::from_column_slice(g);
-            f += 0.5 * gv.dot(&(&info.lambda * &gv)) - info.eta.dot(&gv);
+            f += 0.5 * gv.dot(lg) - info.eta.dot(&gv);
         }
         f
     };
