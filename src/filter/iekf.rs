@@ -821,10 +821,10 @@ impl Lifted {
         lambda: &DMatrix<f64>,
     ) -> (&[f64], &[f64], &DVector<f64>) {
         self.eval(lift, x);
-        if self.lg.is_none() {
-            self.lg = Some(lambda * DVector::from_column_slice(&self.g));
-        }
-        let lg = self.lg.as_ref().expect("just computed");
+        let g = &self.g;
+        let lg = self
+            .lg
+            .get_or_insert_with(|| lambda * DVector::from_column_slice(g));
         (&self.g, &self.jg, lg)
     }
 }
