@@ -41,7 +41,8 @@
 use super::nmskf::{LiftedPosterior, PriorInverse};
 use super::{Constraints, FilterError};
 use crate::model::EcKind;
-use nalgebra::{DMatrix, DMatrixView, DVector, SymmetricEigen};
+use nalgebra::{Cholesky, DMatrix, DMatrixView, DVector, Dyn, SymmetricEigen};
+use std::borrow::Cow;
 
 /// A lift `x′ = g(x)` with its Jacobian.
 pub trait Lift {
@@ -55,6 +56,24 @@ pub trait Lift {
     /// offset and length in `x`, then in `g`; `None` (the default) for a dense one.
     fn blocks(&self) -> Option<Vec<[usize; 4]>> {
         None
+    }
+    /// The second derivative of the lift along `v`, `g″(x)[v, v]`, into `out` (for
+    /// the projection's geodesic acceleration). The default is the symmetric
+    /// difference `g(x + v) + g(x − v) − 2 g(x)`, exact for a lift that is a
+    /// polynomial of degree at most 3 in `x`, as every EC lift is (bilinear for v-f
+    /// and f-v, trilinear for e-e); a lift of another kind should override it.
+    fn second_directional(&self, x: &[f64], v: &[f64], out: &mut [f64]) {
+        let (n, nl) = (self.n_x(), self.n_lift());
+        let mut jac = vec![0.0; nl * n];
+        let (mut g0, mut gm) = (vec![0.0; nl], vec![0.0; nl]);
+        self.eval(x, &mut g0, &mut jac);
+        let xp: Vec<f64> = x.iter().zip(v).map(|(a, b)| a + b).collect();
+        let xm: Vec<f64> = x.iter().zip(v).map(|(a, b)| a - b).collect();
+        self.eval(&xp, out, &mut jac);
+        self.eval(&xm, &mut gm, &mut jac);
+        for ((o, m), z) in out.iter_mut().zip(&gm).zip(&g0) {
+            *o += m - 2.0 * z;
+        }
     }
 }
 
@@ -401,6 +420,25 @@ pub struct ProjectionConfig {
     pub relative_tolerance: f64,
     /// Relative singular-value tolerance for constraint ranks.
     pub rank_tol: f64,
+    /// Geodesic acceleration of the damped Gauss–Newton step (Transtrum and Sethna,
+    /// "Improvements to the Levenberg–Marquardt algorithm for nonlinear
+    /// least-squares minimization", 2012): the step's second-order correction along
+    /// the lift's curvature, taken where it is small against the step. Along the
+    /// long curved valleys of a wrong hypothesis (a vertex position the data leave
+    /// loose, coupled through the bilinear lift to a normal they fix) the damped step
+    /// otherwise shrinks the loose direction by orders of magnitude and the iteration
+    /// converges linearly, to the iteration cap.
+    ///
+    /// `Some(k)` uses it from iteration `k` on (0-based; a projection that converges
+    /// sooner is untouched by it); `None`, the default, switches it off. On the bench
+    /// run it ends 66 of the 67 projections that stop at the cap, takes the run's
+    /// iterations from 6518 to 2164 and its time down by a quarter (`Some(0)`). It
+    /// is off because the engine's decisions are worse with it: over seeds 100–139
+    /// of `cube_in_corner` 26 clean runs instead of 32 (33 with the default dense
+    /// re-linearisation), 15–17 spurious CF changes instead of 7–11. Why is not yet
+    /// traced; the wrong hypotheses it lets converge gain evidence (their minima lie
+    /// below where the cap stopped them), which may let some of them win.
+    pub geodesic_acceleration: Option<usize>,
 }
 
 impl Default for ProjectionConfig {
@@ -410,6 +448,7 @@ impl Default for ProjectionConfig {
             tolerance: 1e-2,
             relative_tolerance: 1e-8,
             rank_tol: 1e-8,
+            geodesic_acceleration: None,
         }
     }
 }
@@ -546,6 +585,51 @@ impl SymSolve {
         match self {
             SymSolve::Cholesky(c) => c.solve(b),
             SymSolve::Pinv(p) => p * b,
+        }
+    }
+}
+
+/// The damped KKT system of a constrained Gauss–Newton step, factored: `H = L Lᵀ`,
+/// `B = L⁻¹ Cᵀ` and the Schur complement `C H⁻¹ Cᵀ = BᵀB` (by [`SymSolve`], so that
+/// redundant constraints are harmless).
+struct Kkt<'a> {
+    hc: Cow<'a, Cholesky<f64, Dyn>>,
+    bt: DMatrix<f64>,
+    schur: Option<SymSolve>,
+}
+
+impl<'a> Kkt<'a> {
+    fn new(hc: Cow<'a, Cholesky<f64, Dyn>>, cmt: &DMatrix<f64>) -> Self {
+        if cmt.ncols() == 0 {
+            return Kkt {
+                hc,
+                bt: DMatrix::zeros(0, cmt.nrows()),
+                schur: None,
+            };
+        }
+        let mut b = cmt.clone();
+        hc.l_dirty().solve_lower_triangular_mut(&mut b);
+        let bt = b.transpose();
+        let schur = Some(SymSolve::new(&(&bt * &b), 1e-12));
+        Kkt { hc, bt, schur }
+    }
+
+    /// `δ = −H⁻¹(g + Cᵀλ)` with `(C H⁻¹ Cᵀ) λ = c − C H⁻¹ g`, so that `C δ = −c`
+    /// (`C H⁻¹ g = Bᵀ L⁻¹ g`); returns `(δ, λ)`.
+    fn solve(
+        &self,
+        grad: &DVector<f64>,
+        c: &DVector<f64>,
+        cmt: &DMatrix<f64>,
+    ) -> (DVector<f64>, DVector<f64>) {
+        let mut lg = grad.clone();
+        self.hc.l_dirty().solve_lower_triangular_mut(&mut lg);
+        match &self.schur {
+            Some(schur) => {
+                let lam = schur.solve(&(c - &self.bt * &lg));
+                (-self.hc.solve(&(grad + cmt * &lam)), lam)
+            }
+            None => (-self.hc.solve(grad), DVector::zeros(0)),
         }
     }
 }
@@ -947,10 +1031,10 @@ fn minimise(
         };
         // `Cᵀ`, for every solve of this iteration.
         let cmt = cm.transpose();
-        let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>), FilterError> {
-            let damped;
+        // The KKT system's factors for a damping μ, for the step and its acceleration.
+        let factor = |damping: f64| -> Result<Kkt<'_>, FilterError> {
             let hc = match (hl_factor, damping > 0.0) {
-                (Some(c), false) => c,
+                (Some(c), false) => Cow::Borrowed(c),
                 _ => {
                     let mut h = hl.clone();
                     if damping > 0.0 {
@@ -958,26 +1042,51 @@ fn minimise(
                             h[(i, i)] *= 1.0 + damping;
                         }
                     }
-                    damped = h.cholesky().ok_or(FilterError::NotPositiveDefinite {
+                    Cow::Owned(h.cholesky().ok_or(FilterError::NotPositiveDefinite {
                         what: "IEKF information",
                         dim: nx,
-                    })?;
-                    &damped
+                    })?)
                 }
             };
-            // With H = L Lᵀ and B = L⁻¹ Cᵀ: C H⁻¹ Cᵀ = BᵀB and C H⁻¹ ∇F = Bᵀ L⁻¹ ∇F.
-            let mut lg = grad.clone();
-            hc.l_dirty().solve_lower_triangular_mut(&mut lg);
-            Ok(if cm.nrows() > 0 {
-                let mut b = cmt.clone();
-                hc.l_dirty().solve_lower_triangular_mut(&mut b);
-                let bt = b.transpose();
-                let schur = &bt * &b;
-                let lam = SymSolve::new(&schur, 1e-12).solve(&(&cv - &bt * &lg));
-                (-hc.solve(&(&grad + &cmt * &lam)), lam)
+            Ok(Kkt::new(hc, &cmt))
+        };
+        let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>, Kkt<'_>), FilterError> {
+            let kkt = factor(damping)?;
+            let (delta, lam) = kkt.solve(&grad, &cv, &cmt);
+            Ok((delta, lam, kkt))
+        };
+        // The lift's Jacobian at x, for the acceleration (the line search moves
+        // `lifted` to its trial points).
+        let j_at_x = (data && cfg.geodesic_acceleration.is_some_and(|from| it >= from))
+            .then(|| lifted.jg.clone());
+        // Geodesic acceleration: with r(x) = Lᵀg(x) (Λ = L Lᵀ) the residual, its
+        // second derivative along δ is Lᵀ g″[δ, δ], and the correction `a` solves the
+        // same damped KKT system with the gradient Jᵀ Λ g″[δ, δ] and the constraints'
+        // second derivative c″[δ, δ] (so that x + δ + a/2 stays on the manifold to
+        // second order); it is used where 2‖a‖ ≤ ¾‖δ‖ in the norm of diag(H).
+        let accelerated = |delta: &DVector<f64>, kkt: &Kkt, st: &mut Stacked| {
+            let j0 = j_at_x.as_ref()?;
+            let mut gpp = DVector::zeros(nl);
+            lift.second_directional(x.as_slice(), delta.as_slice(), gpp.as_mut_slice());
+            let jt = DMatrixView::from_slice(j0, nx, nl);
+            let b = jt * (&info.lambda * gpp);
+            let cpp = if keep.is_empty() {
+                DVector::zeros(0)
             } else {
-                (-hc.solve(&grad), DVector::zeros(0))
-            })
+                let (cp, _) = st.eval_rows((&x + delta).as_slice(), &keep);
+                let (cn, _) = st.eval_rows((&x - delta).as_slice(), &keep);
+                cp + cn - &cv * 2.0
+            };
+            let (a, _) = kkt.solve(&b, &cpp, &cmt);
+            let norm = |v: &DVector<f64>| {
+                v.iter()
+                    .enumerate()
+                    .map(|(i, e)| e * e * hess[(i, i)])
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            (a.iter().all(|v| v.is_finite()) && 2.0 * norm(&a) <= 0.75 * norm(delta))
+                .then(|| delta + a * 0.5)
         };
         let violation = cv.amax();
         // Restoration: minimum-norm Newton steps back onto the manifold, with the
@@ -999,7 +1108,7 @@ fn minimise(
         // normal) shortening the Gauss–Newton step in every direction alike crawls,
         // while damping shortens it in the poorly determined directions. Backtracking
         // along the last step is the fallback.
-        let (mut delta, mut multipliers) = solve(damping)?;
+        let (mut delta, mut multipliers, mut kkt) = solve(damping)?;
         // Newton decrement: the predicted decrease of F in nats (scale-free).
         let decrement = -grad.dot(&delta);
         let mut accepted = false;
@@ -1012,7 +1121,11 @@ fn minimise(
             if backtracking {
                 step *= 0.5;
             }
-            let (y, c_new) = restore(&x + &delta * step, st);
+            let trial = match backtracking {
+                false => accelerated(&delta, &kkt, st).unwrap_or_else(|| &delta * step),
+                true => &delta * step,
+            };
+            let (y, c_new) = restore(&x + trial, st);
             x_new = y;
             let cy = &c_new.0;
             let m_new = value(&x_new, &mut lifted) + rho * cy.iter().map(|v| v.abs()).sum::<f64>();
@@ -1033,7 +1146,7 @@ fn minimise(
             if !backtracking {
                 damping = if damping == 0.0 { 1e-4 } else { damping * 4.0 };
                 if attempt < 7 {
-                    (delta, multipliers) = solve(damping)?;
+                    (delta, multipliers, kkt) = solve(damping)?;
                 }
             }
         }
@@ -1055,7 +1168,9 @@ fn minimise(
                 what: "IEKF iterate",
             });
         }
-        // (A damped step understates the decrement, by about 1 + μ.)
+        // (A damped step understates the decrement, by about 1 + μ where H is well
+        // conditioned; along a loose direction of an ill-conditioned H by up to
+        // μ max(diag H) / λ_min(H), so that a crawl may stop early here.)
         let tol = cfg.tolerance.max(cfg.relative_tolerance * (1.0 + f.abs()));
         let small = decrement.abs() * (1.0 + damping) < tol;
         if small && violation < 1e-10 {
