@@ -3,7 +3,10 @@
 //! and the spurious CF changes (as `polyfeat demo` reports them, see
 //! [`polyfeat::compare::transitions_seen`]), and the wall time of `engine::run`.
 //!
-//! `cargo run --release --example pipeline_seeds [-- SEEDS]` (default 20). A true
+//! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
+//! [--acceleration K|none]`: SEEDS seeds from FIRST (defaults 20 and 0), with the
+//! engine's dense re-linearisation and the projection's geodesic acceleration set
+//! (defaults: the engine's). A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
 //! transient); a clean run finds every transition in time with no spurious change. The
@@ -36,13 +39,36 @@ use std::time::Instant;
 const LATE: usize = 24;
 
 fn main() {
-    let seeds: u64 = std::env::args()
-        .nth(1)
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    // `--dense N` and `--acceleration K|none` set the engine's dense re-linearisation
+    // and the projection's geodesic acceleration; the positional arguments are SEEDS
+    // and FIRST.
+    let mut cfg_args: Vec<(String, String)> = Vec::new();
+    let mut positional = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.strip_prefix("--") {
+            Some(flag) => cfg_args.push((flag.to_string(), it.next().cloned().unwrap_or_default())),
+            None => positional.push(a.clone()),
+        }
+    }
+    let seeds: u64 = positional
+        .first()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
+    // The first seed (default 0): a range no earlier choice was made on checks a
+    // change for what it does beyond the seeds it was judged on.
+    let first: u64 = positional.get(1).and_then(|s| s.parse().ok()).unwrap_or(0);
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads");
-    let cfg = EngineConfig::from_library(&lib);
+    let mut cfg = EngineConfig::from_library(&lib);
+    for (flag, value) in &cfg_args {
+        match flag.as_str() {
+            "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
+            "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
+            _ => panic!("unknown option --{flag} (--dense N, --acceleration K|none)"),
+        }
+    }
     for name in [
         "contact_loss",
         "cube_in_corner",
@@ -59,7 +85,7 @@ fn main() {
         // per seed).
         let mut fig5: Vec<(&'static str, usize, usize, Vec<f64>)> = Vec::new();
         let mut feats: Vec<FeatureStats> = Vec::new();
-        for seed in 0..seeds {
+        for seed in first..first + seeds {
             let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
             let t0 = Instant::now();
             let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).expect("runs");
