@@ -136,7 +136,14 @@ pub struct EngineConfig {
     pub sign_update: SignUpdate,
     /// Re-linearise the selected model after each of the first this many updates of a
     /// CF as well ([`relinearise_due_dense`]); 0 keeps the NMSKF's schedule
-    /// ([`relinearise_due`](crate::filter::nmskf::relinearise_due)).
+    /// ([`relinearise_due`](crate::filter::nmskf::relinearise_due)), the default.
+    /// At 60 (6 s at the library's 10 Hz), over 80 seeds of the four built-in
+    /// scenarios (`pipeline_seeds`, seeds 0–39 and 100–139) the spurious CF changes
+    /// fall from 91 to 65 and the transitions found rise from 1445 to 1464 (224
+    /// instead of 225 clean runs), but the cube's wall is reported with a covariance
+    /// far too tight on 3 of the fresh seeds, and at ten times the paper's sensor
+    /// noise (`tests/sensor_noise.rs`) the spurious changes over 5 seeds rise from 2
+    /// to 11; the bench run takes 10–25 % longer.
     pub dense_relinearisation: usize,
     /// Weight `ρ` of the geometric information that does not come from the pose
     /// equations (see [`Information::discount_wrench`]): the IEKF projections and
