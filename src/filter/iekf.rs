@@ -435,9 +435,10 @@ pub struct ProjectionConfig {
     /// iterations from 6518 to 2164 and its time down by a quarter (`Some(0)`). It
     /// is off because the engine's decisions are worse with it: over seeds 100–139
     /// of `cube_in_corner` 26 clean runs instead of 32 (33 with the engine's dense
-    /// re-linearisation), 15–17 spurious CF changes instead of 7–11. Why is not yet
-    /// traced; the wrong hypotheses it lets converge gain evidence (their minima lie
-    /// below where the cap stopped them), which may let some of them win.
+    /// re-linearisation), 15–17 spurious CF changes instead of 7–11. The wrong
+    /// hypotheses it lets converge gain evidence (their minima lie below where the cap
+    /// stopped them): on 4 of those seeds the primitive `v4 = v3` then wins at the
+    /// CF4 gain, and a spurious CF5 gain follows.
     pub geodesic_acceleration: Option<usize>,
 }
 
