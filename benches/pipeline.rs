@@ -1,6 +1,7 @@
 //! The whole pipeline (`engine::run`, every hypothesis test included) on the simulated
 //! `cube_in_corner` demonstration (≈ 4300 samples at 10 Hz).
-//! Target (issue 4): under 0.43 s, i.e. at least 1000× faster than real time.
+//! Target (issue 4): under 0.43 s, i.e. at least 1000× faster than real time. Also the
+//! same run with the IEKF projection's geodesic acceleration.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use polyfeat::compile::load_library_source;
@@ -29,6 +30,16 @@ fn pipeline(c: &mut Criterion) {
     g.bench_function(format!("cube_in_corner_{n}_samples"), |b| {
         b.iter(|| {
             let out = run(&lib, &cfg, black_box(&sim.samples), &mut |_| {}).expect("runs");
+            black_box(out.model.segments.len())
+        })
+    });
+    // The same run with the projection's geodesic acceleration (off by default, see
+    // `ProjectionConfig::geodesic_acceleration`: faster, but it decides worse).
+    let mut accelerated = cfg;
+    accelerated.projection.geodesic_acceleration = Some(0);
+    g.bench_function(format!("cube_in_corner_{n}_samples_accelerated"), |b| {
+        b.iter(|| {
+            let out = run(&lib, &accelerated, black_box(&sim.samples), &mut |_| {}).expect("runs");
             black_box(out.model.segments.len())
         })
     });

@@ -432,7 +432,7 @@ pub struct ProjectionConfig {
     /// `Some(k)` uses it from iteration `k` on (0-based; a projection that converges
     /// sooner is untouched by it); `None`, the default, switches it off. On the bench
     /// run it ends 66 of the 67 projections that stop at the cap, takes the run's
-    /// iterations from 6518 to 2164 and its time down by a quarter (`Some(0)`). It
+    /// iterations from 6518 to 2164 and its time down by a third (`Some(0)`). It
     /// is off because the engine's decisions are worse with it: over seeds 100–139
     /// of `cube_in_corner` 26 clean runs instead of 32 (33 with the engine's dense
     /// re-linearisation), 15–17 spurious CF changes instead of 7–11. The wrong
