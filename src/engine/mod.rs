@@ -143,7 +143,8 @@ pub struct EngineConfig {
     /// instead of 225 clean runs), but the cube's wall is reported with a covariance
     /// far too tight on 3 of the fresh seeds, and at ten times the paper's sensor
     /// noise (`tests/sensor_noise.rs`) the spurious changes over 5 seeds rise from 2
-    /// to 11; the bench run takes 10–25 % longer.
+    /// to 11; the bench run takes 10–25 % longer. At 30, better on seeds 100–139
+    /// (spurious changes 62 → 43) and worse on 200–239 (48 → 58).
     pub dense_relinearisation: usize,
     /// Weight `ρ` of the geometric information that does not come from the pose
     /// equations (see [`Information::discount_wrench`]): the IEKF projections and
