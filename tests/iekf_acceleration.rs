@@ -11,9 +11,10 @@
 //!   classic start `(−1.2, 1)` the damped Gauss–Newton iteration crawls along the
 //!   curved valley; with the acceleration it reaches the minimum.
 
+mod iekf_support;
+
 use nalgebra::{DMatrix, DVector};
 use polyfeat::filter::iekf::{project, CfLift, Information, Lift, ProjectionConfig};
-use polyfeat::filter::nmskf::LiftedPosterior;
 use polyfeat::filter::Constraints;
 use polyfeat::model::EcKind;
 use rand::{Rng, SeedableRng};
@@ -87,21 +88,8 @@ impl Constraints for Free {
 }
 
 fn valley_information() -> Information {
-    let post = LiftedPosterior {
-        kinds: vec![],
-        mu: DVector::from_column_slice(&[1.0, 0.0]),
-        p: DMatrix::from_diagonal(&DVector::from_column_slice(&[1e-2, 1e-6])),
-        prior_mu: DVector::zeros(2),
-        prior_p: DMatrix::identity(2, 2) * 1e6,
-        prior_x: DVector::zeros(2),
-        prior_px: DMatrix::identity(2, 2) * 1e6,
-        lin: DVector::zeros(2),
-        log_evidence: 0.0,
-        pose_information: None,
-        pose_noise_information: None,
-        prior_inverses: Default::default(),
-    };
-    Information::from_posterior(&post).expect("information")
+    let p = DMatrix::from_diagonal(&DVector::from_column_slice(&[1e-2, 1e-6]));
+    iekf_support::information(&[1.0, 0.0], p, 1e6)
 }
 
 #[test]

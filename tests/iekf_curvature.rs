@@ -8,9 +8,10 @@
 //! the sphere; without it the tangent step overshoots by `|m|` when `|m| > 1`, and the
 //! iteration crawls under its damping.
 
+mod iekf_support;
+
 use nalgebra::{DMatrix, DVector, Vector3};
 use polyfeat::filter::iekf::{project, Information, Lift, ProjectionConfig};
-use polyfeat::filter::nmskf::LiftedPosterior;
 use polyfeat::filter::Constraints;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -60,21 +61,11 @@ impl Constraints for Sphere {
 }
 
 fn information(m: &Vector3<f64>, sigma: f64) -> Information {
-    let post = LiftedPosterior {
-        kinds: vec![],
-        mu: DVector::from_column_slice(m.as_slice()),
-        p: DMatrix::identity(3, 3) * (sigma * sigma),
-        prior_mu: DVector::zeros(3),
-        prior_p: DMatrix::identity(3, 3) * 100.0,
-        prior_x: DVector::zeros(3),
-        prior_px: DMatrix::identity(3, 3) * 100.0,
-        lin: DVector::zeros(3),
-        log_evidence: 0.0,
-        pose_information: None,
-        pose_noise_information: None,
-        prior_inverses: Default::default(),
-    };
-    Information::from_posterior(&post).expect("information")
+    iekf_support::information(
+        m.as_slice(),
+        DMatrix::identity(3, 3) * (sigma * sigma),
+        100.0,
+    )
 }
 
 #[test]
