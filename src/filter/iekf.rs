@@ -595,24 +595,20 @@ impl SymSolve {
 /// redundant constraints are harmless).
 struct Kkt<'a> {
     hc: Cow<'a, Cholesky<f64, Dyn>>,
-    bt: DMatrix<f64>,
-    schur: Option<SymSolve>,
+    /// `Bᵀ` and the Schur complement's solver, when there are constraints.
+    constrained: Option<(DMatrix<f64>, SymSolve)>,
 }
 
 impl<'a> Kkt<'a> {
     fn new(hc: Cow<'a, Cholesky<f64, Dyn>>, cmt: &DMatrix<f64>) -> Self {
-        if cmt.ncols() == 0 {
-            return Kkt {
-                hc,
-                bt: DMatrix::zeros(0, cmt.nrows()),
-                schur: None,
-            };
-        }
-        let mut b = cmt.clone();
-        hc.l_dirty().solve_lower_triangular_mut(&mut b);
-        let bt = b.transpose();
-        let schur = Some(SymSolve::new(&(&bt * &b), 1e-12));
-        Kkt { hc, bt, schur }
+        let constrained = (cmt.ncols() > 0).then(|| {
+            let mut b = cmt.clone();
+            hc.l_dirty().solve_lower_triangular_mut(&mut b);
+            let bt = b.transpose();
+            let schur = SymSolve::new(&(&bt * &b), 1e-12);
+            (bt, schur)
+        });
+        Kkt { hc, constrained }
     }
 
     /// `δ = −H⁻¹(g + Cᵀλ)` with `(C H⁻¹ Cᵀ) λ = c − C H⁻¹ g`, so that `C δ = −c`
@@ -625,9 +621,9 @@ impl<'a> Kkt<'a> {
     ) -> (DVector<f64>, DVector<f64>) {
         let mut lg = grad.clone();
         self.hc.l_dirty().solve_lower_triangular_mut(&mut lg);
-        match &self.schur {
-            Some(schur) => {
-                let lam = schur.solve(&(c - &self.bt * &lg));
+        match &self.constrained {
+            Some((bt, schur)) => {
+                let lam = schur.solve(&(c - bt * &lg));
                 (-self.hc.solve(&(grad + cmt * &lam)), lam)
             }
             None => (-self.hc.solve(grad), DVector::zeros(0)),
@@ -1032,8 +1028,9 @@ fn minimise(
         };
         // `Cᵀ`, for every solve of this iteration.
         let cmt = cm.transpose();
-        // The KKT system's factors for a damping μ, for the step and its acceleration.
-        let factor = |damping: f64| -> Result<Kkt<'_>, FilterError> {
+        // The step for a damping μ, with the KKT system's factors (which its
+        // acceleration reuses).
+        let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>, Kkt<'_>), FilterError> {
             let hc = match (hl_factor, damping > 0.0) {
                 (Some(c), false) => Cow::Borrowed(c),
                 _ => {
@@ -1049,10 +1046,7 @@ fn minimise(
                     })?)
                 }
             };
-            Ok(Kkt::new(hc, &cmt))
-        };
-        let solve = |damping: f64| -> Result<(DVector<f64>, DVector<f64>, Kkt<'_>), FilterError> {
-            let kkt = factor(damping)?;
+            let kkt = Kkt::new(hc, &cmt);
             let (delta, lam) = kkt.solve(&grad, &cv, &cmt);
             Ok((delta, lam, kkt))
         };
