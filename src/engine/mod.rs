@@ -211,6 +211,21 @@ pub struct EngineConfig {
     /// spurious change (1), the wall's median error 13° (15°); `tilted_box` 2
     /// spurious changes (3); contact loss unchanged.
     pub false_alarm_unreduced: bool,
+    /// After a transition, while a constrained primitive model (a new contact at an
+    /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
+    /// a vertex and a face of its own) by less than this many nats, the NMSKF is
+    /// linearised at the general model's estimate, which the data cannot reject; the
+    /// selection and everything reported are unchanged. The first comparison rests on
+    /// one decision window (2 s): on `cube_in_corner` seed 104 `v4 = v3` won CF4 by 2.6
+    /// nats (the wall's moment arm along `ez` absorbed by the floor contacts), the
+    /// NMSKF linearised at its estimate was inconsistent, and a spurious CF5 gain
+    /// followed. Over 40 seeds of each built-in scenario on three ranges (seeds 0–39,
+    /// 100–139 and 200–239, `cargo run --release --example pipeline_seeds -- 40
+    /// FIRST`), 5 against 0: 106 spurious CF changes against 130 (rotated grasp 62
+    /// against 81, `tilted_box` 2 against 4, contact loss 26 against 29, the cube 16
+    /// either way), 353 clean runs of 480 against 347, 2186 of 2280 transitions found
+    /// against 2173.
+    pub general_linearisation_margin: f64,
     /// Projection settings.
     pub projection: ProjectionConfig,
     /// Sampling rate (Hz) the statistical settings and V-A's noise factors are set
@@ -247,6 +262,7 @@ impl Default for EngineConfig {
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             false_alarm_unreduced: true,
+            general_linearisation_margin: 5.0,
             projection: ProjectionConfig::default(),
             reference_rate_hz: 10.0,
         }
@@ -1039,6 +1055,13 @@ impl<'a> Engine<'a> {
         // Keep the two most plausible primitive models (without reduction), the second
         // only within `primitive_margin` of the first, and compare the reductions on
         // top of those only.
+        // The primitive model that constrains nothing (TR_i-H1: a new contact of its
+        // own), where the transition proposes one.
+        let general = prims.iter().find_map(|p| {
+            p.as_ref()
+                .filter(|(_, inst)| inst.is_empty())
+                .map(|(_, inst)| inst.name.clone())
+        });
         if prims.len() > 2 {
             let mut scored: Vec<(f64, usize)> = Vec::new();
             let jobs: Vec<(Option<String>, Vec<&Instance>)> = prims
@@ -1265,7 +1288,27 @@ impl<'a> Engine<'a> {
                 cf.evidence.insert(k.clone(), *v);
             }
             self.tie_shared_faces(cf)?;
-            self.relinearise(cf, &proj);
+            // Linearise the NMSKF at a constrained primitive model's estimate (a new
+            // contact at an existing vertex) only once the evidence prefers it to the
+            // general one decisively; until then at the general one's, which the data
+            // cannot reject.
+            let hedge = general.as_ref().filter(|g| {
+                cf.primitive.as_ref().is_some_and(|(_, n)| n != *g)
+                    && evidence.get(*g).is_some_and(|e| {
+                        cf.selected_key
+                            .as_ref()
+                            .and_then(|k| cf.evidence.get(k))
+                            .is_some_and(|b| b - e < self.cfg.general_linearisation_margin)
+                    })
+            });
+            match hedge.and_then(|g| cf.starts.get(g).cloned()) {
+                Some(x) if x.len() == proj.x.len() => {
+                    let mut q = proj.clone();
+                    q.x = x;
+                    self.relinearise(cf, &q);
+                }
+                _ => self.relinearise(cf, &proj),
+            }
             cf.last = Some(proj);
         }
         Ok(())
@@ -1821,7 +1864,15 @@ pub fn run(
             }
             snis.reset();
             undo.clear();
-            since_eval = 0;
+            if same {
+                // A false alarm keeps the CF and its clocks: restarting the periodic
+                // re-comparison here would keep a wrong model that raises an alarm
+                // every few dozen samples from ever being re-compared (IV-C step 5).
+                since_eval += buf.len();
+                age += buf.len();
+            } else {
+                since_eval = 0;
+            }
             continue;
         }
         // Tracking.
