@@ -2595,6 +2595,44 @@ mod tests {
 
     /// The inverse Mills ratio against `ϕ(z) / Φ(z)` from statrs' normal distribution,
     /// its value at 0 (`2 ϕ(0) = √(2/π)`) and its limit `−z` (`z → −∞`).
+    /// The two-column mirror against the element-by-element one, on odd and even sizes.
+    #[test]
+    fn mirror_upper_copies_every_entry_above_the_diagonal() {
+        let mut sizes = 0;
+        for n in [0usize, 1, 2, 7, 8, 9, 16, 17, 31, 104] {
+            let src: Vec<f64> = (0..n * n).map(|e| (e as f64 * 0.37).sin()).collect();
+            let mut got = src.clone();
+            assert!(super::mirror_upper(&mut got, n));
+            for j in 0..n {
+                for i in 0..n {
+                    let want = if i <= j {
+                        src[i + j * n]
+                    } else {
+                        src[j + i * n]
+                    };
+                    assert_eq!(got[i + j * n], want, "n = {n}, entry ({i}, {j})");
+                }
+            }
+            if n > 1 {
+                let mut bad = src.clone();
+                bad[(n - 2) + (n - 1) * n] = f64::NAN;
+                assert!(
+                    !super::mirror_upper(&mut bad, n),
+                    "n = {n}: NaN above the diagonal"
+                );
+                let mut below = src.clone();
+                below[(n - 1) + (n - 2) * n] = f64::INFINITY;
+                assert!(
+                    super::mirror_upper(&mut below, n),
+                    "n = {n}: below is overwritten"
+                );
+                assert_eq!(below[(n - 1) + (n - 2) * n], src[(n - 2) + (n - 1) * n]);
+            }
+            sizes += 1;
+        }
+        assert_eq!(sizes, 10);
+    }
+
     #[test]
     fn inverse_mills_ratio() {
         use statrs::distribution::{Continuous, ContinuousCDF, Normal};
