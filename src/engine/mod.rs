@@ -226,6 +226,22 @@ pub struct EngineConfig {
     /// either way), 353 clean runs of 480 against 347, 2186 of 2280 transitions found
     /// against 2173.
     pub general_linearisation_margin: f64,
+    /// Give the same CF at an alarm the second pass over the window that a gain gets
+    /// (from the snapshot, linearised at the first pass' IEKF estimate, see `decide`)
+    /// while the CF is at most this many updates old; 0 never. While a CF is young its
+    /// NMSKF is linearised at the fit of the decision window, and when the motion that
+    /// excites a new vertex begins, its estimate moves by centimetres before the next
+    /// scheduled re-linearisation: the same CF turns inconsistent and a gained contact
+    /// absorbed the misfit, a spurious gain a few dozen samples into the CF that
+    /// derails the rest of the run (5 of the 80 contact-loss runs on seeds 100–139 and
+    /// 200–239, 30–40 samples into CF1; cube seed 137). Over 40 seeds of each built-in scenario on seeds 0–39, 100–139 and 200–239
+    /// (`pipeline_seeds -- 40 FIRST`), 100 against 0: spurious CF changes 84 against
+    /// 106 (contact loss 8 against 26, the cube 13 against 16, rotated grasp 61
+    /// against 62, `tilted_box` 2 either way), transitions found 2206 against 2186 of
+    /// 2280, clean runs 355 against 353. With no age limit the spurious changes are 85
+    /// but the cube's clean runs fall from 98 to 94: in an old CF the second pass also
+    /// fits a true gain away (CF5 recognised 120–190 samples late on 4 cube seeds).
+    pub same_cf_second_pass_age: usize,
     /// Projection settings.
     pub projection: ProjectionConfig,
     /// Sampling rate (Hz) the statistical settings and V-A's noise factors are set
@@ -263,6 +279,7 @@ impl Default for EngineConfig {
             vertex_prior_support: 7.0,
             false_alarm_unreduced: true,
             general_linearisation_margin: 5.0,
+            same_cf_second_pass_age: 100,
             projection: ProjectionConfig::default(),
             reference_rate_hz: 10.0,
         }
@@ -1813,7 +1830,7 @@ pub fn run(
             }
             let (det, snap, buf) = (*det, snap.clone(), buf.clone());
             deciding = None;
-            let (chosen, kind_text) = decide(&mut eng, &snap, &buf, samples, det)?;
+            let (chosen, kind_text) = decide(&mut eng, &snap, &buf, samples, det, age)?;
             let same = chosen.transition.is_none();
             // Close the old CF's record at its restored state (a false alarm keeps it).
             let mut old = snap.clone();
@@ -2082,6 +2099,7 @@ fn decide(
     buf: &[usize],
     samples: &[Sample],
     det: usize,
+    age: usize,
 ) -> Result<(Candidate, String), EngineError> {
     let lib = eng.lib;
     let from = snap.template;
@@ -2176,6 +2194,45 @@ fn decide(
         if let Some(unreduced) = cands.pop() {
             if unreduced.stat < cands[0].stat {
                 cands[0] = unreduced;
+            }
+        }
+    }
+    // The same CF gets the gains' second pass too (below) where its first pass is
+    // inconsistent: from the snapshot, every linearisation point at the IEKF estimate
+    // of the first pass' posterior, the run that is more consistent kept. Early in a
+    // CF the linearisation point is the fit of the decision window; when the motion
+    // that excites the new vertex begins, its estimate moves by centimetres before the
+    // next scheduled re-linearisation, and a contact gained over the window absorbed
+    // the misfit that the gain's own second pass then fitted away (cube seed 137: a
+    // second floor contact 30 samples into CF1). `EngineConfig::same_cf_second_pass_age`.
+    if age <= eng.cfg.same_cf_second_pass_age
+        && cands[0].stat.is_finite()
+        && p_value(cands[0].stat, cands[0].dof) <= eng.cfg.snis_alpha
+    {
+        let kinds = kinds_of(lib, snap.template);
+        let post = cands[0].cf.nmskf.posterior();
+        let pr = weighted_information(&eng.cfg, &post).ok().and_then(|info| {
+            project(
+                &info,
+                &CfLift::new(&kinds),
+                &Normalisation::new(&kinds),
+                &[],
+                &post.lin,
+                &eng.cfg.projection,
+            )
+            .ok()
+        });
+        if let Some(pr) = pr.filter(|_| !kinds.is_empty()) {
+            let mut c2 = Candidate::same_cf(snap.clone(), counters.clone());
+            let mut o = 0;
+            for (i, k) in kinds.iter().enumerate() {
+                let n = k.model().n_params();
+                c2.cf.nmskf.set_linearisation(i, &pr.x.as_slice()[o..o + n]);
+                o += n;
+            }
+            run_buffer(&mut c2);
+            if c2.stat < cands[0].stat {
+                cands[0] = c2;
             }
         }
     }
