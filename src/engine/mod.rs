@@ -1449,6 +1449,28 @@ impl<'a> Engine<'a> {
         .ok()
     }
 
+    /// The IEKF estimate (eqs. 19–22) of the CF's NMSKF posterior under no constraint
+    /// (its ECs' own parameters only), at which a candidate's second pass over an
+    /// alarm's window is linearised; `None` without contacts or if it fails.
+    fn unconstrained_projection(&self, cf: &Cf) -> Option<Projection> {
+        let kinds = kinds_of(self.lib, cf.template);
+        if kinds.is_empty() {
+            return None;
+        }
+        let post = cf.nmskf.posterior();
+        let info = weighted_information(&self.cfg, &post).ok()?;
+        project(
+            &info,
+            &CfLift::new(&kinds),
+            &Normalisation::new(&kinds),
+            &[],
+            &post.lin,
+            &self.cfg.projection,
+        )
+        .ok()
+    }
+
+    /// Re-linearises each EC of the CF's NMSKF at its parameters in `p`.
     fn relinearise(&self, cf: &mut Cf, p: &Projection) {
         let kinds = kinds_of(self.lib, cf.template);
         let mut o = 0;
@@ -2209,27 +2231,9 @@ fn decide(
         && cands[0].stat.is_finite()
         && p_value(cands[0].stat, cands[0].dof) <= eng.cfg.snis_alpha
     {
-        let kinds = kinds_of(lib, snap.template);
-        let post = cands[0].cf.nmskf.posterior();
-        let pr = weighted_information(&eng.cfg, &post).ok().and_then(|info| {
-            project(
-                &info,
-                &CfLift::new(&kinds),
-                &Normalisation::new(&kinds),
-                &[],
-                &post.lin,
-                &eng.cfg.projection,
-            )
-            .ok()
-        });
-        if let Some(pr) = pr.filter(|_| !kinds.is_empty()) {
+        if let Some(pr) = eng.unconstrained_projection(&cands[0].cf) {
             let mut c2 = Candidate::same_cf(snap.clone(), counters.clone());
-            let mut o = 0;
-            for (i, k) in kinds.iter().enumerate() {
-                let n = k.model().n_params();
-                c2.cf.nmskf.set_linearisation(i, &pr.x.as_slice()[o..o + n]);
-                o += n;
-            }
+            eng.relinearise(&mut c2.cf, &pr);
             run_buffer(&mut c2);
             if c2.stat < cands[0].stat {
                 cands[0] = c2;
@@ -2245,34 +2249,20 @@ fn decide(
         if lib.transitions[tid].transition.kind != TransitionKind::Gain || !c.stat.is_finite() {
             continue;
         }
-        let kinds = kinds_of(lib, c.cf.template);
-        let post = c.cf.nmskf.posterior();
-        let Ok(info) = weighted_information(&eng.cfg, &post) else {
+        let Some(pr) = eng.unconstrained_projection(&c.cf) else {
             continue;
         };
-        let Ok(pr) = project(
-            &info,
-            &CfLift::new(&kinds),
-            &Normalisation::new(&kinds),
-            &[],
-            &post.lin,
-            &eng.cfg.projection,
-        ) else {
-            continue;
-        };
-        let np_new = kinds.last().map(|k| k.model().n_params()).unwrap_or(0);
+        let np_new = kinds_of(lib, c.cf.template)
+            .last()
+            .map(|k| k.model().n_params())
+            .unwrap_or(0);
         let x_new = pr.x.rows(pr.x.len() - np_new, np_new).into_owned();
         let keys = c.cf.keys.clone();
         let Some(mut cf2) = transform(eng, snap, tid, buf, samples, Some(&x_new))? else {
             continue;
         };
         cf2.keys = keys;
-        let mut o = 0;
-        for (i, k) in kinds.iter().enumerate() {
-            let n = k.model().n_params();
-            cf2.nmskf.set_linearisation(i, &pr.x.as_slice()[o..o + n]);
-            o += n;
-        }
+        eng.relinearise(&mut cf2, &pr);
         let mut c2 = Candidate {
             transition: c.transition,
             rank: c.rank,
