@@ -1,7 +1,7 @@
 //! The whole pipeline (`engine::run`, every hypothesis test included) on the simulated
 //! `cube_in_corner` demonstration (≈ 4300 samples at 10 Hz).
 //! Target (issue 4): under 0.43 s, i.e. at least 1000× faster than real time. Also the
-//! same run with the IEKF projection's geodesic acceleration.
+//! same run with the IEKF projection's geodesic acceleration, and the simulator alone.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use polyfeat::compile::load_library_source;
@@ -46,5 +46,14 @@ fn pipeline(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, pipeline);
+/// The simulator on the same scenario and seed (it was a timed test, "well under
+/// 100 ms"; a speed figure belongs to a benchmark).
+fn simulator(c: &mut Criterion) {
+    let s = scenario("cube_in_corner").expect("built-in scenario");
+    c.bench_function("simulate/cube_in_corner", |b| {
+        b.iter(|| black_box(simulate(black_box(&s), 1).expect("the simulator runs")))
+    });
+}
+
+criterion_group!(benches, pipeline, simulator);
 criterion_main!(benches);

@@ -721,18 +721,6 @@ fn fifty_seeds_simulate_cleanly() {
     }
 }
 
-#[test]
-fn simulation_is_fast() {
-    let s = scenario("cube_in_corner").unwrap();
-    let t0 = std::time::Instant::now();
-    let sim = simulate(&s, 0).unwrap();
-    let el = t0.elapsed();
-    assert_eq!(sim.samples.len(), s.total_samples());
-    // Well under 100 ms in release; debug builds get slack.
-    let limit = if cfg!(debug_assertions) { 3.0 } else { 0.1 };
-    assert!(el.as_secs_f64() < limit, "simulate took {el:?}");
-}
-
 /// `Truth::settled`: every sample from a contact change to its settled sample is a
 /// transient one, and the settled sample is not; on every built-in scenario.
 #[test]
