@@ -15,7 +15,9 @@
 //!    a face is the same CF), and a lost one must not carry load: its wrench
 //!    coordinate in the same-CF run over the window must not be clearly positive, and
 //!    its own pose equation must show the loss (its standardised innovations over
-//!    the window inconsistent: the vertex has left the face).
+//!    the window inconsistent: the vertex has left the face). A gain's candidate runs
+//!    the window a second time linearised at the first run's IEKF estimate; in a young
+//!    CF (`EngineConfig::same_cf_second_pass_age`) so does an inconsistent same CF.
 //!    Where the same CF is inconsistent and a loss would win, or nothing is
 //!    consistent, the same CF's models are first re-selected on the snapshot (step
 //!    5's switch): if they change and the window is consistent under them (or, where
@@ -28,8 +30,11 @@
 //! 5. **Reduced model** (Table I, F_i): the template's reduction hypotheses are compared
 //!    the same way, on top of the hypotheses already selected, and re-compared while
 //!    the CF lasts (after `reevaluate_every` samples, or once the CF's age has doubled
-//!    since the last comparison: ≈ 100, 200, 400, 800 … samples in); when another one
-//!    becomes more plausible the engine switches and records the switch. In a CF
+//!    since the last comparison: ≈ 100, 200, 400, 800 … samples in; a false alarm does
+//!    not restart that clock); when another one becomes more plausible the engine
+//!    switches and records the switch. Until a constrained primitive model leads the
+//!    general one by `EngineConfig::general_linearisation_margin`, the NMSKF is
+//!    linearised at the general one's estimate. In a CF
 //!    entered by a gain, a model that puts the gained EC on a face whose other
 //!    contacts carry every normal force on it is not selected: it is the previous CF
 //!    (the same rule as in step 3, on the reduced model's estimate). A primitive model
