@@ -246,6 +246,8 @@ pub struct EngineConfig {
     /// 2280, clean runs 355 against 353. With no age limit the spurious changes are 85
     /// but the cube's clean runs fall from 98 to 94: in an old CF the second pass also
     /// fits a true gain away (CF5 recognised 120–190 samples late on 4 cube seeds).
+    /// The limit is not critical: at 50, 87 spurious changes and 356 clean runs; at
+    /// 200, 85 and 355.
     pub same_cf_second_pass_age: usize,
     /// Projection settings.
     pub projection: ProjectionConfig,
