@@ -239,8 +239,9 @@ pub struct EngineConfig {
     /// scheduled re-linearisation: the same CF turns inconsistent and a gained contact
     /// absorbed the misfit, a spurious gain a few dozen samples into the CF that
     /// derails the rest of the run (5 of the 80 contact-loss runs on seeds 100–139 and
-    /// 200–239, 30–40 samples into CF1; cube seed 137). Over 40 seeds of each built-in scenario on seeds 0–39, 100–139 and 200–239
-    /// (`pipeline_seeds -- 40 FIRST`), 100 against 0: spurious CF changes 84 against
+    /// 200–239, 30–40 samples into CF1; cube seed 137). Over 40 seeds of each built-in
+    /// scenario on seeds 0–39, 100–139 and 200–239 (`pipeline_seeds -- 40 FIRST`), 100
+    /// against 0: spurious CF changes 84 against
     /// 106 (contact loss 8 against 26, the cube 13 against 16, rotated grasp 61
     /// against 62, `tilted_box` 2 either way), transitions found 2206 against 2186 of
     /// 2280, clean runs 355 against 353. With no age limit the spurious changes are 85
@@ -1325,14 +1326,10 @@ impl<'a> Engine<'a> {
                             .is_some_and(|b| b - e < self.cfg.general_linearisation_margin)
                     })
             });
-            match hedge.and_then(|g| cf.starts.get(g).cloned()) {
-                Some(x) if x.len() == proj.x.len() => {
-                    let mut q = proj.clone();
-                    q.x = x;
-                    self.relinearise(cf, &q);
-                }
-                _ => self.relinearise(cf, &proj),
-            }
+            let general_x = hedge
+                .and_then(|g| cf.starts.get(g).cloned())
+                .filter(|x| x.len() == proj.x.len());
+            self.relinearise(cf, general_x.as_ref().unwrap_or(&proj.x));
             cf.last = Some(proj);
         }
         Ok(())
@@ -1381,7 +1378,7 @@ impl<'a> Engine<'a> {
                     .insert(k.clone(), (fp, p.prior_normaliser));
                 std::sync::Arc::make_mut(&mut cf.starts).insert(k, p.x.clone());
             }
-            self.relinearise(cf, &p);
+            self.relinearise(cf, &p.x);
             cf.last = Some(p);
         }
         Ok(())
@@ -1399,7 +1396,7 @@ impl<'a> Engine<'a> {
         let unreduced = self.model_instances(cf, false);
         let cons: Vec<&Instance> = unreduced.iter().collect();
         if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None) {
-            self.relinearise(cf, &p);
+            self.relinearise(cf, &p.x);
         }
         Ok(())
     }
@@ -1477,13 +1474,14 @@ impl<'a> Engine<'a> {
         .ok()
     }
 
-    /// Re-linearises each EC of the CF's NMSKF at its parameters in `p`.
-    fn relinearise(&self, cf: &mut Cf, p: &Projection) {
+    /// Re-linearises each EC of the CF's NMSKF at its parameters in `x` (a projection's
+    /// estimate, the ECs' parameters in order).
+    fn relinearise(&self, cf: &mut Cf, x: &DVector<f64>) {
         let kinds = kinds_of(self.lib, cf.template);
         let mut o = 0;
         for (i, k) in kinds.iter().enumerate() {
             let n = k.model().n_params();
-            cf.nmskf.set_linearisation(i, &p.x.as_slice()[o..o + n]);
+            cf.nmskf.set_linearisation(i, &x.as_slice()[o..o + n]);
             o += n;
         }
     }
@@ -2240,7 +2238,7 @@ fn decide(
     {
         if let Some(pr) = eng.unconstrained_projection(&cands[0].cf) {
             let mut c2 = Candidate::same_cf(snap.clone(), counters.clone());
-            eng.relinearise(&mut c2.cf, &pr);
+            eng.relinearise(&mut c2.cf, &pr.x);
             run_buffer(&mut c2);
             if c2.stat < cands[0].stat {
                 cands[0] = c2;
@@ -2269,7 +2267,7 @@ fn decide(
             continue;
         };
         cf2.keys = keys;
-        eng.relinearise(&mut cf2, &pr);
+        eng.relinearise(&mut cf2, &pr.x);
         let mut c2 = Candidate {
             transition: c.transition,
             rank: c.rank,
