@@ -4,9 +4,11 @@
 //! [`polyfeat::compare::transitions_seen`]), and the wall time of `engine::run`.
 //!
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
-//! [--acceleration K|none]`: SEEDS seeds from FIRST (defaults 20 and 0), with the
-//! engine's dense re-linearisation and the projection's geodesic acceleration set
-//! (defaults: the engine's). A true
+//! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]`: SEEDS seeds from
+//! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
+//! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
+//! and the simulator's friction coefficient instead of the scenario's (the engine keeps
+//! its own: with `0`, what remains wrong is not the friction model's). A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
 //! transient); a clean run finds every transition in time with no spurious change. The
@@ -62,11 +64,18 @@ fn main() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads");
     let mut cfg = EngineConfig::from_library(&lib);
+    let mut only: Option<String> = None;
+    let mut sim_friction: Option<f64> = None;
     for (flag, value) in &cfg_args {
         match flag.as_str() {
             "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
             "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
-            _ => panic!("unknown option --{flag} (--dense N, --acceleration K|none)"),
+            "scenario" => only = Some(value.clone()),
+            "sim-friction" => sim_friction = Some(value.parse().expect("--sim-friction MU")),
+            _ => panic!(
+                "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
+                 --sim-friction MU)"
+            ),
         }
     }
     for name in [
@@ -75,6 +84,9 @@ fn main() {
         "tilted_box",
         "cube_rotated_grasp",
     ] {
+        if only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
         let (mut matched, mut in_time, mut total, mut spurious, mut clean, mut h1) =
             (0, 0, 0, 0, 0, 0);
         // Issue 4's own measure: the transition detected (a `transition` decision, at
@@ -86,7 +98,11 @@ fn main() {
         let mut fig5: Vec<(&'static str, usize, usize, Vec<f64>)> = Vec::new();
         let mut feats: Vec<FeatureStats> = Vec::new();
         for seed in first..first + seeds {
-            let sim = simulate(&scenario(name).expect("built-in"), seed).expect("simulates");
+            let mut sc = scenario(name).expect("built-in");
+            if let Some(mu) = sim_friction {
+                sc = sc.with_friction(mu);
+            }
+            let sim = simulate(&sc, seed).expect("simulates");
             let t0 = Instant::now();
             let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).expect("runs");
             let dt = t0.elapsed().as_secs_f64();
