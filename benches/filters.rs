@@ -1,14 +1,15 @@
 //! Per-sample NMSKF update and IEKF projection cost for 1, 2, 4 and 8 v-f ECs.
 //! Target (issue 2): ≤ 5 µs per EC per sample for the NMSKF update. The update is
 //! measured without friction and with the pipeline's friction model (`μ = 0.2`, the
-//! sliding directions from the pose history).
+//! sliding directions from the pose history; in the engine's configuration, central
+//! differences over the poses before and after each sample, `Nmskf::update_ahead`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DVector, Vector3, Vector6};
 use polyfeat::filter::iekf::{
     project, unlift, CfLift, Information, Normalisation, ProjectionConfig,
 };
-use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{default_prior_cov, Nmskf, NmskfConfig, FRICTION_AHEAD};
 use polyfeat::filter::{NoiseModel, PriorConfig};
 use polyfeat::geometry::{exp_so3, Pose, Sample};
 use polyfeat::model::EcKind;
@@ -72,24 +73,25 @@ fn filter(k: usize, friction: f64, pose_information: bool) -> Nmskf {
 }
 
 fn bench(c: &mut Criterion) {
-    // The engine's configuration: friction, and the pose information it keeps for
-    // `EngineConfig::wrench_information`.
-    for (group, friction, pose_information) in [
-        ("nmskf_update", 0.0, false),
-        ("nmskf_update_friction", 0.2, false),
-        ("nmskf_update_engine", 0.2, true),
+    // The engine's configuration: friction with the samples ahead, and the pose
+    // information it keeps for `EngineConfig::wrench_information`.
+    for (group, friction, pose_information, ahead) in [
+        ("nmskf_update", 0.0, false, 0),
+        ("nmskf_update_friction", 0.2, false, 0),
+        ("nmskf_update_engine", 0.2, true, FRICTION_AHEAD),
     ] {
         let mut g = c.benchmark_group(group);
         for k in [1usize, 2, 4, 8] {
             let f0 = filter(k, friction, pose_information);
-            let samples: Vec<Sample> = (200..1200).map(|i| sample(k, i)).collect();
+            let samples: Vec<Sample> = (200..1200 + ahead).map(|i| sample(k, i)).collect();
             g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
                 let mut f = f0.clone();
                 let mut i = 0;
                 b.iter(|| {
-                    let s = &samples[i % samples.len()];
+                    let j = i % 1000;
                     i += 1;
-                    black_box(f.update(black_box(s)).unwrap());
+                    let next = &samples[j + 1..j + 1 + ahead];
+                    black_box(f.update_ahead(black_box(&samples[j]), next).unwrap());
                 })
             });
         }

@@ -9,7 +9,9 @@
 
 use nalgebra::{DVector, Vector3};
 use polyfeat::filter::iekf::{project, CfLift, Information, Normalisation, ProjectionConfig};
-use polyfeat::filter::nmskf::{default_prior_cov, relinearise_due, Nmskf, NmskfConfig};
+use polyfeat::filter::nmskf::{
+    default_prior_cov, relinearise_due, Nmskf, NmskfConfig, FRICTION_AHEAD,
+};
 use polyfeat::filter::{Constraints, Equalities, NoiseModel, PriorConfig};
 use polyfeat::model::init::vertex_face_from_wrench;
 use polyfeat::model::EcKind;
@@ -48,8 +50,10 @@ fn relinearise(f: &mut Nmskf) {
 }
 
 /// RMS force residual and RMS true friction force (N) per segment, CF1 and CF2, and
-/// the friction coefficient in use at the end.
-fn residuals(sim: &Simulation, window: f64) -> ([(f64, f64); 2], f64) {
+/// the friction coefficient in use at the end; `ahead`: the sliding directions from
+/// the poses before and after each sample ([`Nmskf::update_ahead`]), else from those
+/// before it.
+fn residuals(sim: &Simulation, window: f64, ahead: bool) -> ([(f64, f64); 2], f64) {
     let prior = PriorConfig::default();
     let pc = default_prior_cov(EcKind::VertexFace, &prior);
     let mut cfg = NmskfConfig::new(NoiseModel::paper_sensor().inflated(5.0, 50.0));
@@ -83,7 +87,13 @@ fn residuals(sim: &Simulation, window: f64) -> ([(f64, f64); 2], f64) {
         }
         let (mut r2, mut f2) = (0.0, 0.0);
         for (k, idx) in (seg.start..=seg.end).enumerate() {
-            let u = f.update(&sim.samples[idx]).expect("update");
+            let next = &sim.samples[idx + 1..];
+            let u = if ahead {
+                f.update_ahead(&sim.samples[idx], &next[..next.len().min(FRICTION_AHEAD)])
+            } else {
+                f.update(&sim.samples[idx])
+            }
+            .expect("update");
             r2 += u.residual[0] * u.residual[0];
             let fr: Vector3<f64> = sim.truth.friction_forces[idx]
                 .iter()
@@ -106,8 +116,8 @@ fn reconstruction_leaves_less_than_the_friction_it_models() {
     let mut checked = 0;
     for seed in 0..5 {
         let sim = simulate(&s, seed).expect("simulate");
-        let (with, _) = residuals(&sim, 0.5);
-        let (without, _) = residuals(&sim, 0.0);
+        let (with, _) = residuals(&sim, 0.5, true);
+        let (without, _) = residuals(&sim, 0.0, true);
         for (cf, ((res, fric), (res0, fric0))) in with.iter().zip(&without).enumerate() {
             assert!(*fric > 1.0, "seed {seed} CF{}: the scenario slides", cf + 1);
             assert_eq!(fric, fric0);
@@ -140,7 +150,7 @@ fn friction_coefficient_is_estimated_online() {
         s.friction = mu;
         for seed in 0..3 {
             let sim = simulate(&s, seed).expect("simulate");
-            let (_, est) = residuals(&sim, 0.5);
+            let (_, est) = residuals(&sim, 0.5, true);
             assert!(
                 est > 0.8 * mu && est < 1.05 * mu,
                 "seed {seed}: estimated {est:.4} for a simulated coefficient {mu}"
@@ -149,4 +159,42 @@ fn friction_coefficient_is_estimated_online() {
         }
     }
     assert_eq!(checked, 9);
+}
+
+/// The sliding direction as a central difference (the poses after a sample as well as
+/// before it) against a backward one: the backward difference is the velocity half its
+/// lag ago, and where the motion turns the friction it predicts lags the simulator's.
+/// Over CF1 and CF2 of 5 `cube_in_corner` seeds the central difference leaves the
+/// smaller force residual on every segment, and at least 15 % less in total (mean
+/// square).
+#[test]
+fn central_differences_explain_more_friction_than_backward_ones() {
+    let s = scenario("cube_in_corner").expect("scenario");
+    let (mut sum_c, mut sum_b, mut checked) = (0.0, 0.0, 0);
+    for seed in 0..5 {
+        let sim = simulate(&s, seed).expect("simulate");
+        let (centred, _) = residuals(&sim, 0.5, true);
+        let (backward, _) = residuals(&sim, 0.5, false);
+        for (cf, ((rc, _), (rb, _))) in centred.iter().zip(&backward).enumerate() {
+            eprintln!(
+                "seed {seed} CF{}: centred {rc:.3} N, backward {rb:.3} N",
+                cf + 1
+            );
+            assert!(
+                rc < rb,
+                "seed {seed} CF{}: central differences leave {rc:.3} N, backward {rb:.3} N",
+                cf + 1
+            );
+            sum_c += rc * rc;
+            sum_b += rb * rb;
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 10);
+    assert!(
+        sum_c < 0.85 * sum_b,
+        "mean square residual {:.3} N² centred against {:.3} N² backward",
+        sum_c / 10.0,
+        sum_b / 10.0
+    );
 }

@@ -57,6 +57,7 @@ use crate::filter::iekf::{
 };
 use crate::filter::nmskf::{
     default_prior_cov, relinearise_due_dense, LiftedPosterior, Nmskf, NmskfConfig, SignUpdate,
+    UpdateInfo, FRICTION_AHEAD,
 };
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
@@ -250,6 +251,23 @@ pub struct EngineConfig {
     /// The limit is not critical: at 50, 87 spurious changes and 356 clean runs; at
     /// 200, 85 and 355.
     pub same_cf_second_pass_age: usize,
+    /// Take the friction model's sliding directions as central differences, over the
+    /// poses before and after each sample ([`Nmskf::update_ahead`]), instead of
+    /// backward differences over the poses before it. The demonstration is recorded,
+    /// so the poses after a sample are there; a backward difference is the velocity
+    /// half its lag ago, and where the motion turns the friction it predicts lags the
+    /// true one, a misfit coherent over seconds that the evidence rewards models for
+    /// absorbing (a separate face for the second contact of an edge, a spurious gain).
+    /// Over 40 seeds of each built-in scenario on seeds 0–39, 100–139 and 200–239
+    /// (`cargo run --release --example pipeline_seeds -- 40 FIRST`), on against off:
+    /// 59 spurious CF changes against 84 (rotated grasp 41 against 61, the cube 8
+    /// against 13, contact loss 9 against 8, `tilted_box` 1 against 2), 373 clean runs
+    /// of 480 against 355, transitions found 2227 against 2206 of 2280, detected within
+    /// 6 samples after their transient 1999 against 1939 (the cube 512 against 483), the
+    /// paper's counts on the cube 108 against 104 runs of 120. A central pair taken
+    /// only as far apart as a backward one (each pose half `friction_window` away) did
+    /// less: 74 spurious changes, 360 clean runs.
+    pub friction_lookahead: bool,
     /// Projection settings.
     pub projection: ProjectionConfig,
     /// Sampling rate (Hz) the statistical settings and V-A's noise factors are set
@@ -288,6 +306,7 @@ impl Default for EngineConfig {
             false_alarm_unreduced: true,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
+            friction_lookahead: true,
             projection: ProjectionConfig::default(),
             reference_rate_hz: 10.0,
         }
@@ -1688,6 +1707,8 @@ fn p_value(stat: f64, dof: usize) -> f64 {
 /// copy of the whole CF before every update.
 struct Undo {
     m: usize,
+    /// Replay with the samples ahead ([`EngineConfig::friction_lookahead`]).
+    lookahead: bool,
     /// `(sample, CF before its update)`, oldest first.
     snaps: VecDeque<(usize, Cf)>,
     /// The samples updated since the oldest snapshot, in order.
@@ -1697,9 +1718,10 @@ struct Undo {
 }
 
 impl Undo {
-    fn new(m: usize) -> Self {
+    fn new(m: usize, lookahead: bool) -> Self {
         Undo {
             m: m.max(1),
+            lookahead,
             snaps: VecDeque::new(),
             tracked: VecDeque::new(),
             touched: false,
@@ -1761,10 +1783,28 @@ impl Undo {
             .ok_or(missing)?;
         let mut cf = snap.clone();
         for &j in self.tracked.iter().filter(|&&j| j >= *kb && j < k0) {
-            cf.nmskf.update(&samples[j])?;
+            update_at(&mut cf.nmskf, samples, j, self.lookahead)?;
         }
         Ok((k0, cf))
     }
+}
+
+/// The NMSKF update of sample `k` of the demonstration, with the samples after it for
+/// the friction model's sliding directions where `lookahead` is set
+/// ([`EngineConfig::friction_lookahead`], [`Nmskf::update_ahead`]).
+fn update_at(
+    nmskf: &mut Nmskf,
+    samples: &[Sample],
+    k: usize,
+    lookahead: bool,
+) -> Result<UpdateInfo, FilterError> {
+    let ahead = if lookahead {
+        let from = (k + 1).min(samples.len());
+        &samples[from..(from + FRICTION_AHEAD).min(samples.len())]
+    } else {
+        &[]
+    };
+    nmskf.update_ahead(&samples[k], ahead)
 }
 
 /// Run the pipeline over a demonstration.
@@ -1823,7 +1863,7 @@ pub fn run(
     let mut trace: Vec<TraceRow> = Vec::with_capacity(samples.len());
     let mut decomposition: Vec<DecompositionRow> = Vec::with_capacity(samples.len());
     // The CF before each of the last m updates, to undo them.
-    let mut undo = Undo::new(m);
+    let mut undo = Undo::new(m, cfg.friction_lookahead);
     let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
     let mut since_eval = 0usize;
     // Tracking updates since the current contact set began.
@@ -1921,7 +1961,7 @@ pub fn run(
         }
         // Tracking.
         undo.before_update(k, &cf);
-        let info = cf.nmskf.update(s)?;
+        let info = update_at(&mut cf.nmskf, samples, k, cfg.friction_lookahead)?;
         let sv = snis.push(info.nis, info.n_h);
         labels.push(Label::Cf(cf_index(&records)));
         trace.push(t_row(info.nis, Some(sv)));
@@ -1967,7 +2007,7 @@ pub fn run(
         let mut c = snap;
         let idx = cf_index(&records);
         for &ks in &buf {
-            let info = c.nmskf.update(&samples[ks])?;
+            let info = update_at(&mut c.nmskf, samples, ks, cfg.friction_lookahead)?;
             trace[ks].nis = info.nis;
             decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
         }
@@ -2183,9 +2223,10 @@ fn decide(
             counters: eng.counters.clone(),
         });
     }
+    let lookahead = eng.cfg.friction_lookahead;
     let run_buffer = |c: &mut Candidate| {
         for &ks in buf {
-            match c.cf.nmskf.update(&samples[ks]) {
+            match update_at(&mut c.cf.nmskf, samples, ks, lookahead) {
                 Ok(info) => {
                     c.stat += info.nis;
                     c.dof += info.n_h;
@@ -2669,7 +2710,7 @@ mod tests {
             .unwrap();
         let mut cf = Cf::new(0, nm);
         let m = 6;
-        let mut undo = Undo::new(m);
+        let mut undo = Undo::new(m, true);
         let mut copies: VecDeque<(usize, Cf)> = VecDeque::new();
         let (mut checked, mut touched) = (0, 0);
         for k in seg.start..seg.start + 300 {
@@ -2678,7 +2719,7 @@ mod tests {
             if copies.len() > m {
                 copies.pop_front();
             }
-            cf.nmskf.update(&samples[k]).unwrap();
+            update_at(&mut cf.nmskf, samples, k, true).unwrap();
             if k % 7 == 3 || k % 11 == 0 {
                 let lin = cf.nmskf.blocks()[0].lin.clone();
                 let moved: Vec<f64> = lin.iter().map(|v| v * (1.0 + 1e-3)).collect();

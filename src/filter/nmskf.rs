@@ -31,7 +31,9 @@
 //! **Friction** (V-A: ≈ 5 N at 28 N) is Coulomb friction opposing the sliding of the
 //! contact point. Where the object's material point at a contact has measurably moved
 //! along the contact plane over the last `friction_window` seconds (three standard
-//! deviations of the pose noise), its sliding direction `ŝ_i` is known and the
+//! deviations of the pose noise; with [`Nmskf::update_ahead`], between a pose up to
+//! `friction_window` before the sample and the one as far after it, a central
+//! difference), its sliding direction `ŝ_i` is known and the
 //! contact's wrench base column becomes `G_i − μ [Rᵀŝ_i; c_i × Rᵀŝ_i]` (the force
 //! `φ_i (n − μ ŝ_i)` at the contact point `c_i`): friction is then *explained* and the
 //! decomposition (eq. 30) reconstructs it, leaving as noise the magnitude error
@@ -124,7 +126,10 @@ pub struct NmskfConfig {
     /// `−friction · φ_i · ŝ_i` (Coulomb, opposing the sliding direction `ŝ_i`) in the
     /// wrench base, with a relative magnitude uncertainty `friction_magnitude_std`;
     /// otherwise (standing still, reversing) as noise in an unknown tangent direction.
-    /// `0` disables the history (always an unknown direction).
+    /// With the samples after the current one ([`Nmskf::update_ahead`]) the
+    /// displacement is taken between the `L`-th pose before and the `L`-th after it,
+    /// each at most this far away. `0` disables the history (always an unknown
+    /// direction).
     pub friction_window: f64,
     /// Relative standard deviation of the friction magnitude along a known sliding
     /// direction (default 1): the coefficient is not known exactly and friction
@@ -469,6 +474,10 @@ pub struct Nmskf {
 
 /// How many past poses are kept for the sliding directions.
 const HISTORY: usize = 8;
+
+/// How many of the samples after the current one [`Nmskf::update_ahead`] reads: as
+/// many as the history keeps before it.
+pub const FRICTION_AHEAD: usize = HISTORY;
 
 /// The sliding state of one EC's contact point for the friction model.
 #[derive(Clone, Copy, Debug, Default)]
@@ -912,6 +921,26 @@ impl Nmskf {
     /// wrench noise of the wrench rows is `Nᵀ W Σ_w Wᵀ N = I`. No heap allocation once
     /// the dimensions are stable (up to 6 ECs; more use a dynamic decomposition).
     pub fn update(&mut self, sample: &Sample) -> Result<UpdateInfo, FilterError> {
+        self.update_ahead(sample, &[])
+    }
+
+    /// [`Nmskf::update`] with the samples that follow `sample` in the demonstration
+    /// (the first of them next, at most [`FRICTION_AHEAD`] used): the sliding
+    /// directions of the friction model are then the central differences of the
+    /// contact points' positions over the poses before and after `sample`, not the
+    /// backward ones. A backward difference is the velocity half its lag ago: where the
+    /// motion turns, the friction it predicts lags the true one, and that misfit is
+    /// coherent over seconds: the evidence then buys models that absorb it. With the
+    /// true segmentation of CF1 and CF2 on 5 `cube_in_corner` seeds the force residual
+    /// (eq. 30) is 2.26 N rms against 2.83 N backward, of 5 N of friction
+    /// (`tests/friction_residual.rs`). Only the poses of `ahead` are read, and an empty
+    /// `ahead` (the end of the demonstration, or a live stream) falls back to the
+    /// backward difference.
+    pub fn update_ahead(
+        &mut self,
+        sample: &Sample,
+        ahead: &[Sample],
+    ) -> Result<UpdateInfo, FilterError> {
         if !sample.wrench.iter().all(|v| v.is_finite())
             || !sample.pose.t.iter().all(|v| v.is_finite())
             || !sample.pose.r.iter().all(|v| v.is_finite())
@@ -922,7 +951,7 @@ impl Nmskf {
         }
         let mu_f = self.friction_coefficient();
         let mut slides = std::mem::take(&mut self.scratch.slides);
-        self.slides_into(sample, mu_f, &mut slides);
+        self.slides_into(sample, ahead, mu_f, &mut slides);
         self.scratch.slides = slides;
         let stepped = self.step(sample, mu_f);
         if let Ok(Some(Tested {
@@ -969,14 +998,16 @@ impl Nmskf {
     }
 
     /// The sliding state of every EC's contact point at `sample`, from the poses of
-    /// the last `friction_window` seconds: the displacement of the object's material
+    /// the last `friction_window` seconds (and, where `ahead` holds the samples after
+    /// it, of as many seconds after it: a central difference, see
+    /// [`Nmskf::update_ahead`]): the displacement of the object's material
     /// point at the contact, projected on the contact plane, over the shortest lag at
     /// which it exceeds three standard deviations of the pose noise
     /// (`2 (σ_t² + σ_θ² |c|²)` per axis, `sliding_pose_noise`), and not contradicted by the latest step (a
     /// reversal). The contact point's own uncertainty `σ_c` (under the rotation over
     /// the lag it turns the direction) sets the direction error, and is the arm error
     /// of the friction moment.
-    fn slides_into(&self, sample: &Sample, mu_f: f64, out: &mut Vec<Slide>) {
+    fn slides_into(&self, sample: &Sample, ahead: &[Sample], mu_f: f64, out: &mut Vec<Slide>) {
         out.clear();
         let sp = self
             .cfg
@@ -1034,21 +1065,39 @@ impl Nmskf {
                             / 3.0
                     };
                     let sd0 = (2.0 * (st2 + sr2 * cg.norm_squared())).sqrt();
+                    // The pairs of poses the displacement is taken between, shortest
+                    // lag first: centred on this sample (the L-th pose before it and
+                    // the L-th after it) while the demonstration goes on, else this
+                    // pose and the L-th before it.
+                    let ahead = &ahead[..ahead.len().min(FRICTION_AHEAD)];
+                    let pairs = self
+                        .history
+                        .iter()
+                        .rev()
+                        .enumerate()
+                        .map_while(|(l, (th, ph))| {
+                            if ahead.is_empty() {
+                                Some((sample.t - th, &sample.pose, ph))
+                            } else {
+                                ahead.get(l).map(|a| (a.t - th, &a.pose, ph))
+                            }
+                        });
                     // The latest step: a direction that it contradicts is a reversal.
+                    // (A central pair looks `friction_window` back and as far ahead.)
+                    let span = self.cfg.friction_window * if ahead.is_empty() { 1.0 } else { 2.0 };
                     let mut latest: Option<Vector3<f64>> = None;
-                    for (th, ph) in self.history.iter().rev() {
-                        let dt = sample.t - th;
+                    for (dt, pa, ph) in pairs {
                         if dt.is_nan() || dt <= 0.0 {
                             continue;
                         }
-                        if dt > self.cfg.friction_window {
+                        if dt > span {
                             break;
                         }
                         // The direction is known once the step exceeds the pose noise;
                         // the contact point's own uncertainty turns it (under rotation).
-                        let dr = (sample.pose.r - ph.r).norm_squared();
+                        let dr = (pa.r - ph.r).norm_squared();
                         let sd = (sd0 * sd0 + dr * var_c).sqrt();
-                        let d = cw - ph.transform(&cg);
+                        let d = pa.transform(&cg) - ph.transform(&cg);
                         let dtan = d - nw * nw.dot(&d);
                         let len = dtan.norm();
                         let back = latest.get_or_insert(dtan).dot(&dtan) < 0.0;
@@ -1928,7 +1977,7 @@ impl Nmskf {
         }
         let ww = self.whiten * sample.wrench;
         let mut slides = Vec::new();
-        self.slides_into(sample, self.friction_coefficient(), &mut slides);
+        self.slides_into(sample, &[], self.friction_coefficient(), &mut slides);
         let (phi, _) = self.fit(sample, &ww, &slides);
         sample.wrench - self.reconstruct(sample, &phi, &slides)
     }
