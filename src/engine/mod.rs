@@ -167,7 +167,10 @@ pub struct EngineConfig {
     /// clean runs (39); on the cube the paper's parameter counts at the right
     /// transitions on 37 runs (34), clean runs 31 (31), spurious CF changes 25 (14,
     /// most of them in two derailed runs); the median run is ≈ 15 % slower. 0.2 and
-    /// 0.5 gave more spurious cube changes.
+    /// 0.5 gave more spurious cube changes. Checked again with the friction model's
+    /// central differences (`friction_lookahead`), which remove part of that misfit:
+    /// over 40 seeds of each scenario on seeds 0–39, 100–139 and 200–239, 0.5 gave 99
+    /// spurious CF changes against 59 and 357 clean runs of 480 against 373.
     pub wrench_information: f64,
     /// Weight of the wrench's geometric information in the *reported* covariances of
     /// the features ([`Information::reported`], which also corrects the pose
