@@ -1016,6 +1016,9 @@ impl Nmskf {
             .unwrap_or(&self.cfg.noise.pose);
         let st2 = (sp[(0, 0)] + sp[(1, 1)] + sp[(2, 2)]) / 3.0;
         let sr2 = (sp[(3, 3)] + sp[(4, 4)] + sp[(5, 5)]) / 3.0;
+        let ahead = &ahead[..ahead.len().min(FRICTION_AHEAD)];
+        // A central pair looks `friction_window` back and as far ahead.
+        let span = self.cfg.friction_window * if ahead.is_empty() { 1.0 } else { 2.0 };
         for b in &self.blocks {
             let mut sl = Slide::default();
             if self.cfg.friction > 0.0 && self.cfg.friction_window > 0.0 {
@@ -1069,7 +1072,6 @@ impl Nmskf {
                     // lag first: centred on this sample (the L-th pose before it and
                     // the L-th after it) while the demonstration goes on, else this
                     // pose and the L-th before it.
-                    let ahead = &ahead[..ahead.len().min(FRICTION_AHEAD)];
                     let pairs = self
                         .history
                         .iter()
@@ -1083,8 +1085,6 @@ impl Nmskf {
                             }
                         });
                     // The latest step: a direction that it contradicts is a reversal.
-                    // (A central pair looks `friction_window` back and as far ahead.)
-                    let span = self.cfg.friction_window * if ahead.is_empty() { 1.0 } else { 2.0 };
                     let mut latest: Option<Vector3<f64>> = None;
                     for (dt, pa, ph) in pairs {
                         if dt.is_nan() || dt <= 0.0 {
