@@ -44,7 +44,7 @@ fn rotvec(r: &Matrix3<f64>) -> Vector3<f64> {
 #[test]
 fn scenario_list_is_complete() {
     let names = scenario_names();
-    assert_eq!(names.len(), 4);
+    assert_eq!(names.len(), 5);
     for n in names {
         let s = scenario(n).expect("listed scenario exists");
         assert_eq!(&s.name, n);
@@ -250,8 +250,8 @@ fn gains_approach_and_losses_depart() {
             }
         }
     }
-    // cube_in_corner, contact_loss, tilted_box, cube_rotated_grasp.
-    assert_eq!(gains, SEEDS.len() * (5 + 3 + 4 + 5));
+    // cube_in_corner, contact_loss, tilted_box, cube_rotated_grasp, prism_in_corner.
+    assert_eq!(gains, SEEDS.len() * (5 + 3 + 4 + 5 + 4));
     assert_eq!(losses, SEEDS.len() * 2);
 }
 

@@ -1,5 +1,6 @@
 //! Built-in scenarios: the paper's cube in a corner (V, Fig. 5), a contact-loss variant,
-//! a tilted box and the cube grasped at an angle, for generality.
+//! and for generality a tilted box, the cube grasped at an angle, and an object that is
+//! not a box (a triangular frustum) at another sample rate.
 
 use super::*;
 use crate::geometry::{exp_so3, Plane};
@@ -10,6 +11,7 @@ const NAMES: &[&str] = &[
     "contact_loss",
     "tilted_box",
     "cube_rotated_grasp",
+    "prism_in_corner",
 ];
 
 /// Names of the built-in scenarios.
@@ -24,6 +26,7 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         "contact_loss" => Some(contact_loss()),
         "tilted_box" => Some(tilted_box()),
         "cube_rotated_grasp" => Some(cube_rotated_grasp()),
+        "prism_in_corner" => Some(prism_in_corner()),
         _ => None,
     }
 }
@@ -238,8 +241,21 @@ fn corner_down(
     alpha: f64,
     at: Vector3<f64>,
 ) -> (PoseSpec, Vec<Mode>) {
+    corner_down_toward(c, f, yaw, alpha, at, Vector3::new(1.0, 1.0, 0.0))
+}
+
+/// [`corner_down`] with the object tilted toward `h_g` (in `{g}`, in its bottom plane):
+/// the side along `h_g` goes down, v1 there.
+fn corner_down_toward(
+    c: &Corner,
+    f: &Matrix3<f64>,
+    yaw: f64,
+    alpha: f64,
+    at: Vector3<f64>,
+    h_g: Vector3<f64>,
+) -> (PoseSpec, Vec<Mode>) {
     let n = c.floor.n;
-    let (r, u, h) = tilt(&flat(f, yaw), &n, Vector3::new(1.0, 1.0, 0.0), alpha);
+    let (r, u, h) = tilt(&flat(f, yaw), &n, h_g, alpha);
     let t = place(
         &r,
         at - r * vtx(&c.obj, "v1"),
@@ -265,8 +281,21 @@ fn edge_down(
     beta: f64,
     at: Vector3<f64>,
 ) -> (PoseSpec, Vec<Mode>) {
+    edge_down_toward(c, f, yaw, beta, at, Vector3::new(0.0, 1.0, 0.0))
+}
+
+/// [`edge_down`] with the object tilted toward `h_g` (in `{g}`: the outward normal of
+/// the edge v1–v2 in the bottom plane).
+fn edge_down_toward(
+    c: &Corner,
+    f: &Matrix3<f64>,
+    yaw: f64,
+    beta: f64,
+    at: Vector3<f64>,
+    h_g: Vector3<f64>,
+) -> (PoseSpec, Vec<Mode>) {
     let n = c.floor.n;
-    let (r, _, _) = tilt(&flat(f, yaw), &n, Vector3::new(0.0, 1.0, 0.0), beta);
+    let (r, _, _) = tilt(&flat(f, yaw), &n, h_g, beta);
     let v1 = vtx(&c.obj, "v1");
     let v2 = vtx(&c.obj, "v2");
     let t = place(&r, at - r * v1, &[(v1, c.floor), (v2, c.floor)]);
@@ -531,6 +560,123 @@ fn tilted_box() -> Scenario {
             contact("e-f", vec![vf("v1", "f1"), vf("v2", "f1")], 20, 1000, cf2),
             contact("f-f", floor3, 15, 800, cf3),
             contact("f-f+v-f", ff_vf, 20, 900, cf4),
+        ],
+        noise: Noise::default(),
+        friction: 0.18,
+        friction_velocity: 0.002,
+        force: ForceProfile::default(),
+    }
+}
+
+/// Generality beyond boxes: a triangular frustum (bottom triangle 0.23 m across, the
+/// top scaled by 1.2 so that it overhangs, 0.22 m high) whose edges are along no
+/// gripper axis, held with its bottom 0.30 m below the gripper, into the corner at
+/// 20 Hz: v-f, e-f, f-f (the whole triangular bottom), then f-f + v-f with the
+/// overhanging top vertex v4 above v1 on the wall. The library's `box` hypotheses that
+/// need an edge along `ex`, `ey` or `ez` are false for the bottom edges; the side edge
+/// through v1 and v4 is not along `ez` either (the top overhangs).
+fn prism_in_corner() -> Scenario {
+    let bottom = [[0.11, 0.09], [-0.12, 0.05], [0.01, -0.13]];
+    let cx = bottom.iter().map(|p| p[0]).sum::<f64>() / 3.0;
+    let cy = bottom.iter().map(|p| p[1]).sum::<f64>() / 3.0;
+    let (zb, zt, scale) = (0.30, 0.08, 1.2);
+    let mut vertices = Vec::new();
+    for (i, p) in bottom.iter().enumerate() {
+        vertices.push(NamedPoint {
+            id: format!("v{}", i + 1),
+            position: [p[0], p[1], zb],
+        });
+    }
+    for (i, p) in bottom.iter().enumerate() {
+        vertices.push(NamedPoint {
+            id: format!("v{}", i + 4),
+            position: [cx + scale * (p[0] - cx), cy + scale * (p[1] - cy), zt],
+        });
+    }
+    let face = |id: &str, vs: &[&str]| ObjectFace {
+        id: id.to_string(),
+        vertices: vs.iter().map(|v| v.to_string()).collect(),
+    };
+    let obj = Object {
+        name: "prism".into(),
+        vertices,
+        faces: vec![
+            face("bottom", &["v1", "v2", "v3"]),
+            face("top", &["v4", "v5", "v6"]),
+            face("side_12", &["v1", "v2", "v5", "v4"]),
+            face("side_23", &["v2", "v3", "v6", "v5"]),
+            face("side_31", &["v3", "v1", "v4", "v6"]),
+        ],
+    };
+    let mut c = corner();
+    c.obj = obj;
+    let f = face_frame(&c.floor.n);
+    let z = 0.68;
+    let centre = Vector3::new(cx, cy, zb);
+    let v1 = vtx(&c.obj, "v1");
+    let v2 = vtx(&c.obj, "v2");
+    // Toward v1; and the outward normal of the edge v1–v2 in the bottom plane.
+    let to_v1 = v1 - centre;
+    let e12 = (v2 - v1).normalize();
+    let mut out12 = Vector3::z().cross(&e12);
+    if out12.dot(&(v1 - centre)) < 0.0 {
+        out12 = -out12;
+    }
+    let yaw = deg(-25.0);
+    let cf1 = corner_down_toward(&c, &f, yaw, deg(40.0), Vector3::new(0.55, 0.02, z), to_v1);
+    let cf2 = edge_down_toward(&c, &f, yaw, deg(20.0), Vector3::new(0.57, 0.03, z), out12);
+    let cf3 = face_down(&c, &f, yaw, Vector3::new(0.66, 0.0, z));
+    // CF4: flat, turned so that the top vertex v4 is the one nearest the wall.
+    let v4 = vtx(&c.obj, "v4");
+    let yaw4 = (-30..=30)
+        .map(|d| deg(f64::from(d) * 3.0))
+        .max_by(|&a, &b| {
+            let margin = |y: f64| {
+                let r = flat(&f, y);
+                let x4 = (r * v4)[0];
+                c.obj
+                    .vertices
+                    .iter()
+                    .filter(|v| v.id != "v4")
+                    .map(|v| x4 - (r * Vector3::from(v.position))[0])
+                    .fold(f64::INFINITY, f64::min)
+            };
+            margin(a).total_cmp(&margin(b))
+        })
+        .unwrap_or(yaw);
+    let r4 = flat(&f, yaw4);
+    let on4: Vec<(Vector3<f64>, Plane)> = vec![
+        (v1, c.floor),
+        (v2, c.floor),
+        (vtx(&c.obj, "v3"), c.floor),
+        (v4, c.wall),
+    ];
+    let t4 = place(&r4, Vector3::new(0.9, 0.02, z) - r4 * v1, &on4);
+    let cf4 = (
+        spec(&r4, &t4),
+        vec![rot(c.floor.n, 10.0), trans(Vector3::y(), 0.05)],
+    );
+    let floor3 = vec![vf("v1", "f1"), vf("v2", "f1"), vf("v3", "f1")];
+    let mut ff_vf = floor3.clone();
+    ff_vf.push(vf("v4", "f2"));
+    Scenario {
+        name: "prism_in_corner".into(),
+        description: "A triangular frustum (not a box) into the corner, 20 Hz".into(),
+        rate_hz: 20.0,
+        object: c.obj.clone(),
+        faces: c.faces.clone(),
+        script: vec![
+            Step::Free {
+                transient: 0,
+                samples: 300,
+                lift: [-0.05, 0.03, 0.15],
+                turn: [0.05, -0.04, 0.1],
+                impact: 0.0,
+            },
+            contact("v-f", vec![vf("v1", "f1")], 16, 1400, cf1),
+            contact("e-f", vec![vf("v1", "f1"), vf("v2", "f1")], 30, 1800, cf2),
+            contact("f-f", floor3, 14, 1300, cf3),
+            contact("f-f+v-f", ff_vf, 30, 2000, cf4),
         ],
         noise: Noise::default(),
         friction: 0.18,
