@@ -61,7 +61,7 @@ fn main() {
     // The first seed (default 0): a range no earlier choice was made on checks a
     // change for what it does beyond the seeds it was judged on.
     let first: u64 = positional.get(1).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+    let mut lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads");
     let mut cfg = EngineConfig::from_library(&lib);
     let mut only: Option<String> = None;
@@ -72,9 +72,13 @@ fn main() {
             "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
             "scenario" => only = Some(value.clone()),
             "sim-friction" => sim_friction = Some(value.parse().expect("--sim-friction MU")),
+            "without-assumption" => {
+                lib.exclude_assumptions(std::slice::from_ref(value))
+                    .expect("--without-assumption NAME: an assumption of the library");
+            }
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
-                 --sim-friction MU)"
+                 --sim-friction MU, --without-assumption NAME)"
             ),
         }
     }
@@ -83,6 +87,7 @@ fn main() {
         "cube_in_corner",
         "tilted_box",
         "cube_rotated_grasp",
+        "prism_in_corner",
     ] {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;

@@ -31,6 +31,7 @@ struct Segment {
     kind: Kind,
     formation: String,
     hypothesis: String,
+    assumptions: Vec<String>,
     parameters: usize,
     contacts: Vec<Contact>,
     log_evidence: BTreeMap<String, Evidence>,

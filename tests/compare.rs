@@ -97,6 +97,7 @@ fn seg(start: usize, end: usize, kind: SegmentKind, contacts: &[(&str, &str)]) -
         kind,
         formation: String::new(),
         hypothesis: String::new(),
+        assumptions: vec![],
         parameters: 0,
         contacts: contacts
             .iter()

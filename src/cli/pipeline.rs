@@ -62,6 +62,13 @@ pub struct RunArgs {
     /// filter adds to it the model errors of the library's noise factors.
     #[arg(long, value_name = "auto|paper|F,T,P,O", default_value = "auto", value_parser = parse_sensor_noise_arg)]
     pub sensor_noise: SensorNoiseArg,
+    /// Turn off one of the library's assumptions (repeatable; the shipped library's are
+    /// `box` and `wall`): the hypotheses that rely on it are not compared. For an object
+    /// known not to be a box, `--without-assumption box`: a box hypothesis on a
+    /// direction the motion does not excite cannot be refuted by the data, and its
+    /// reduction would then be taken for knowledge.
+    #[arg(long = "without-assumption", value_name = "NAME")]
+    pub without_assumption: Vec<String>,
 }
 
 /// `run --sensor-noise`.
@@ -224,6 +231,18 @@ pub enum CommandError {
     /// An output could not be formatted.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// `run --without-assumption` named an assumption the library does not declare.
+    #[error("library `{library}` declares no assumption {}{}; it declares: {}", names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", "), suggestion.as_ref().map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default(), if declared.is_empty() { "none".to_string() } else { declared.join(", ") })]
+    UnknownAssumption {
+        /// The library.
+        library: String,
+        /// The names given that it does not declare.
+        names: Vec<String>,
+        /// The closest declared name to the first of them.
+        suggestion: Option<String>,
+        /// The assumptions it declares.
+        declared: Vec<String>,
+    },
     /// `simulate` was given an unknown scenario.
     #[error("unknown scenario `{name}`{}; `polyfeat simulate --list` lists them", suggestion.as_ref().map(|s| format!(" (did you mean `{s}`?)")).unwrap_or_default())]
     UnknownScenario {
@@ -489,8 +508,14 @@ pub fn segment_table(model: &ModelReport) -> String {
                 .collect();
             let hyp = if seg.hypothesis.is_empty() {
                 "-".to_string()
-            } else {
+            } else if seg.assumptions.is_empty() {
                 seg.hypothesis.clone()
+            } else {
+                format!(
+                    "{} [assumes {}]",
+                    seg.hypothesis,
+                    seg.assumptions.join(", ")
+                )
             };
             [
                 format!("{}-{}", seg.start, segs[b].end),
@@ -680,7 +705,27 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
         (None, Some(p)) => ModelFormat::from_path(p),
         (None, None) => ModelFormat::Json,
     };
-    let lib = load_library(a.library.as_deref())?;
+    let mut lib = load_library(a.library.as_deref())?;
+    if !a.without_assumption.is_empty() {
+        lib.exclude_assumptions(&a.without_assumption)
+            .map_err(|names| {
+                let declared: Vec<String> = lib
+                    .library
+                    .assumptions
+                    .iter()
+                    .map(|x| x.name.clone())
+                    .collect();
+                CommandError::UnknownAssumption {
+                    library: lib.library.name.clone(),
+                    suggestion: crate::diag::did_you_mean(
+                        &names[0],
+                        declared.iter().map(String::as_str),
+                    ),
+                    names,
+                    declared,
+                }
+            })?;
+    }
     let mut cfg = EngineConfig::from_library(&lib);
     let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
     show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {

@@ -130,6 +130,9 @@ pub struct CompiledHypothesis {
     pub named_roles: Vec<usize>,
     /// Assumptions relied on (names).
     pub assumptions: Vec<String>,
+    /// Left out of every comparison: it relies on an assumption turned off for this
+    /// run ([`CompiledLibrary::exclude_assumptions`]).
+    pub excluded: bool,
     /// Given hypotheses.
     pub given: Vec<HypRef>,
     /// Declared parameter count.
@@ -398,6 +401,35 @@ impl CompiledLibrary {
     pub fn find(&self, template: &str, name: &str) -> Option<&CompiledHypothesis> {
         let t = self.library.template(template)?;
         self.hypotheses[t].iter().find(|h| h.name == name)
+    }
+
+    /// Turn off the named assumptions (the library's `assumptions`, e.g. `box` when the
+    /// object is known not to be a box): every hypothesis that relies on one of them
+    /// is left out of the comparisons. The hypotheses keep their places, so the
+    /// references between them stay valid. Returns how many were left out, or every
+    /// name the library does not declare (nothing is changed then).
+    pub fn exclude_assumptions(&mut self, names: &[String]) -> Result<usize, Vec<String>> {
+        let unknown: Vec<String> = names
+            .iter()
+            .filter(|n| !self.library.assumptions.iter().any(|a| &a.name == *n))
+            .cloned()
+            .collect();
+        if !unknown.is_empty() {
+            return Err(unknown);
+        }
+        let mut count = 0;
+        let all = self.hypotheses.iter_mut().flatten().chain(
+            self.transitions
+                .iter_mut()
+                .flat_map(|t| t.propose.iter_mut()),
+        );
+        for h in all {
+            if !h.excluded && h.assumptions.iter().any(|a| names.contains(a)) {
+                h.excluded = true;
+                count += 1;
+            }
+        }
+        Ok(count)
     }
 
     /// Outgoing transitions of a template.
@@ -981,6 +1013,7 @@ fn compile_hypothesis(
             .iter()
             .map(|&a| lib.assumptions[a].name.clone())
             .collect(),
+        excluded: false,
         given: h.given.iter().map(|(g, _)| *g).collect(),
         declared_params: h.declared_params.as_ref().map(|p| p.value),
         analysis: Vec::new(),
@@ -1194,6 +1227,7 @@ fn placeholder(h: &Hypothesis, t: TemplateId, owner: Owner) -> CompiledHypothesi
         existing: Vec::new(),
         named_roles: Vec::new(),
         assumptions: Vec::new(),
+        excluded: false,
         given: h.given.iter().map(|(g, _)| *g).collect(),
         declared_params: None,
         analysis: Vec::new(),

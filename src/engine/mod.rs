@@ -528,6 +528,7 @@ struct CfRecord {
     formation: String,
     free: bool,
     hypothesis: String,
+    assumptions: Vec<String>,
     parameters: usize,
     contacts: Vec<ContactReport>,
     log_evidence: BTreeMap<String, f64>,
@@ -1083,6 +1084,9 @@ impl<'a> Engine<'a> {
             Some(tid) if !self.lib.transitions[tid].propose.is_empty() => {
                 let ctx = self.context_with(cf, &identity, &bm, &bc);
                 for (i, h) in self.lib.transitions[tid].propose.iter().enumerate() {
+                    if h.excluded {
+                        continue;
+                    }
                     for inst in h.instantiate(&ctx) {
                         let sel = Selected {
                             source: HypSource::Transition(tid, i),
@@ -1093,7 +1097,12 @@ impl<'a> Engine<'a> {
                     }
                 }
             }
-            _ => prims.push(None),
+            _ => {}
+        }
+        // No proposal (or every one relies on an assumption turned off): the
+        // primitive model is the CF's own contacts.
+        if prims.is_empty() {
+            prims.push(None);
         }
         let mut evidence = BTreeMap::new();
         let mut starts: Vec<(String, DVector<f64>, f64)> = Vec::new();
@@ -1163,6 +1172,9 @@ impl<'a> Engine<'a> {
             let mut reds: Vec<Option<(Selected, Instance)>> = vec![None];
             let mut has_empty = false;
             for (i, h) in self.lib.hypotheses[t].iter().enumerate() {
+                if h.excluded {
+                    continue;
+                }
                 for inst in h.instantiate(&ctx) {
                     if inst.is_empty() {
                         has_empty = true;
@@ -1586,10 +1598,21 @@ impl<'a> Engine<'a> {
         } else {
             self.features(cf)
         };
+        // What the model rests on: the assumptions of every hypothesis in force.
+        let mut assumptions: Vec<String> = cf
+            .base
+            .iter()
+            .chain(cf.primitive.iter().map(|p| &p.0))
+            .chain(cf.reduction.iter().map(|r| &r.0))
+            .flat_map(|sel| self.hyp(sel.source).assumptions.iter().cloned())
+            .collect();
+        assumptions.sort();
+        assumptions.dedup();
         CfRecord {
             formation: tpl.name.clone(),
             free: tpl.contacts.is_empty(),
             hypothesis,
+            assumptions,
             parameters: cf.n_params,
             contacts,
             log_evidence: cf.evidence.clone(),
@@ -2116,6 +2139,7 @@ fn build_segments(labels: &[Label], records: &[CfRecord]) -> Vec<SegmentReport> 
                 kind: SegmentKind::Transient,
                 formation: "transient".into(),
                 hypothesis: String::new(),
+                assumptions: vec![],
                 parameters: 0,
                 contacts: vec![],
                 log_evidence: BTreeMap::new(),
@@ -2134,6 +2158,7 @@ fn build_segments(labels: &[Label], records: &[CfRecord]) -> Vec<SegmentReport> 
                         },
                         formation: r.formation.clone(),
                         hypothesis: r.hypothesis.clone(),
+                        assumptions: r.assumptions.clone(),
                         parameters: r.parameters,
                         contacts: r.contacts.clone(),
                         log_evidence: r.log_evidence.clone(),

@@ -98,6 +98,10 @@ pub struct SegmentReport {
     pub formation: String,
     /// Selected hypothesis (reduced model) name.
     pub hypothesis: String,
+    /// The library's assumptions the model rests on: those of every hypothesis in
+    /// force (this CF's and the earlier ones' it keeps), sorted; `polyfeat run
+    /// --without-assumption NAME` leaves out the hypotheses that rely on one.
+    pub assumptions: Vec<String>,
     /// Parameter count of the selected model.
     pub parameters: usize,
     /// The ECs, named after reduction.
