@@ -72,13 +72,24 @@ fn main() {
             "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
             "scenario" => only = Some(value.clone()),
             "sim-friction" => sim_friction = Some(value.parse().expect("--sim-friction MU")),
+            "friction-at-rest" => {
+                cfg.friction_at_rest = match value.as_str() {
+                    "disk" => polyfeat::filter::nmskf::FrictionAtRest::Disk,
+                    "circle" => polyfeat::filter::nmskf::FrictionAtRest::Circle,
+                    _ => panic!("--friction-at-rest disk|circle"),
+                }
+            }
+            "friction-load-cap" => {
+                cfg.friction_load_cap = value.parse().expect("--friction-load-cap true|false")
+            }
             "without-assumption" => {
                 lib.exclude_assumptions(std::slice::from_ref(value))
                     .expect("--without-assumption NAME: an assumption of the library");
             }
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
-                 --sim-friction MU, --without-assumption NAME)"
+                 --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
+                 --friction-load-cap true|false)"
             ),
         }
     }

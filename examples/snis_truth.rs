@@ -34,7 +34,8 @@
 mod snis;
 use snis::{median, run, Opts, Tally};
 
-/// The command line: `--moment-matching`, `--dense N`, `--verbose`.
+/// The command line: `--moment-matching`, `--dense N`, `--verbose`, `--disk`
+/// (`FrictionAtRest::Disk` with the load cap).
 fn opts() -> Opts {
     let args: Vec<String> = std::env::args().collect();
     Opts {
@@ -46,6 +47,7 @@ fn opts() -> Opts {
             .and_then(|v| v.parse().ok())
             .unwrap_or(0),
         verbose: args.iter().any(|a| a == "--verbose"),
+        disk: args.iter().any(|a| a == "--disk"),
     }
 }
 

@@ -26,6 +26,7 @@ fn snis_never_fires_inside_a_segment_with_the_true_model() {
         moment_matching: true,
         dense: 60,
         verbose: false,
+        disk: false,
     };
     for name in ["cube_in_corner", "contact_loss"] {
         let mut t = Tally::default();
@@ -50,4 +51,32 @@ fn snis_never_fires_inside_a_segment_with_the_true_model() {
         );
         assert_eq!(t.fires, 0, "{name}: SNIS fired inside segments");
     }
+}
+
+/// `FrictionAtRest::Disk` (with `friction_load_cap`), the static friction of a contact
+/// at rest anywhere in `|f| ≤ μ φ̂` instead of on that circle: with the true model, SNIS
+/// still never fires inside a segment, and the cube's gains are detected sooner (5 of
+/// 100 later than 6 samples after their transient, against 17 with the circle).
+#[test]
+fn static_friction_in_the_disk_detects_gains_sooner_without_false_alarms() {
+    let late = |disk: bool| {
+        let opts = Opts {
+            moment_matching: true,
+            dense: 60,
+            verbose: false,
+            disk,
+        };
+        let mut t = Tally::default();
+        for seed in 0..20 {
+            run("cube_in_corner", seed, &mut t, &opts);
+        }
+        assert!(t.tested > 40_000 && t.transitions >= 100);
+        assert_eq!(t.fires, 0, "disk {disk}: SNIS fired inside segments");
+        t.missed
+    };
+    let (circle, disk) = (late(false), late(true));
+    assert!(
+        disk <= 8 && circle >= 12,
+        "gains late: {disk} with the disk, {circle} with the circle"
+    );
 }

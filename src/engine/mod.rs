@@ -56,8 +56,8 @@ use crate::filter::iekf::{
     CfLift, Information, Normalisation, Projection, ProjectionConfig,
 };
 use crate::filter::nmskf::{
-    default_prior_cov, relinearise_due_dense, LiftedPosterior, Nmskf, NmskfConfig, SignUpdate,
-    UpdateInfo, FRICTION_AHEAD,
+    default_prior_cov, relinearise_due_dense, FrictionAtRest, LiftedPosterior, Nmskf, NmskfConfig,
+    SignUpdate, UpdateInfo, FRICTION_AHEAD,
 };
 use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
@@ -134,6 +134,12 @@ pub struct EngineConfig {
     /// simulated scenarios it neither removed the spurious SNIS alarms in multi-contact
     /// formations nor helped the recognition).
     pub second_order: bool,
+    /// The friction of a contact whose sliding direction is not known
+    /// ([`NmskfConfig::friction_at_rest`]; default the circle, see [`FrictionAtRest`]
+    /// for the disk's figures).
+    pub friction_at_rest: FrictionAtRest,
+    /// [`NmskfConfig::friction_load_cap`] (default off).
+    pub friction_load_cap: bool,
     /// How the NMSKF processes an active sign constraint ([`NmskfConfig::sign_update`]).
     /// The default equality: with moment matching the NMSKF's vertices are nearer the
     /// truth (`examples/snis_truth`), but the hypothesis selection was built on the
@@ -301,6 +307,8 @@ impl Default for EngineConfig {
             friction: 0.2,
             second_order: false,
             sign_update: SignUpdate::Equality,
+            friction_at_rest: FrictionAtRest::Circle,
+            friction_load_cap: false,
             dense_relinearisation: 0,
             likelihood_tempering: 1.0,
             wrench_information: 0.3,
@@ -1872,6 +1880,8 @@ pub fn run(
     ncfg.friction = cfg.friction;
     ncfg.second_order = cfg.second_order;
     ncfg.sign_update = cfg.sign_update;
+    ncfg.friction_at_rest = cfg.friction_at_rest;
+    ncfg.friction_load_cap = cfg.friction_load_cap;
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     ncfg.track_pose_information = cfg.wrench_information < 1.0;
     let mut cf = Cf::new(free, Nmskf::new(ncfg)?);

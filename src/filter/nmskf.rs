@@ -156,10 +156,50 @@ pub struct NmskfConfig {
     /// lagged by tens of degrees (with the true model, SNIS fired 100 times in the f-f
     /// segments of 20 `cube_in_corner` seeds, 23 times with the sensor's noise).
     pub sliding_pose_noise: Option<Matrix6<f64>>,
+    /// The friction of a contact whose sliding direction is not known (standing still,
+    /// or turning round): see [`FrictionAtRest`].
+    pub friction_at_rest: FrictionAtRest,
+    /// The loads `φ̂_i` that scale the friction of a face's contacts are scaled down to
+    /// sum at most the measured force along that face's normal. The least-squares
+    /// decomposition puts some contacts below zero and others above their load where
+    /// the model misses a force (a gained contact): their sum, clipped at zero, then
+    /// exceeds the load the face carries, and the friction allowed grows with the very
+    /// misfit it should expose. Off by default: on its own it raised the spurious CF
+    /// changes of the four box scenarios from 59 to 74 over 480 runs (clean runs 378
+    /// instead of 373); with [`FrictionAtRest::Disk`] it is part of that option's
+    /// figures (without it, 407 clean runs over the five scenarios instead of 416).
+    pub friction_load_cap: bool,
     /// Accumulate the information of the pose equations alone
     /// ([`LiftedPosterior::pose_information`]); `k(k + 1)/2` blocks of the lift per
     /// sample for `k` ECs, so off unless a user of the posterior needs it.
     pub track_pose_information: bool,
+}
+
+/// The friction of a contact whose sliding direction is not known.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum FrictionAtRest {
+    /// Sliding friction of unknown direction: magnitude `μ φ̂` on the circle, a variance
+    /// `μ² φ̂² / 2` per tangent axis. A contact that slides too slowly for its direction
+    /// to be known has nearly the full magnitude (the simulator's friction reaches 76 %
+    /// of `μ φ` at 2 mm/s).
+    #[default]
+    Circle,
+    /// Static friction: anywhere in the disk `|f| ≤ μ φ̂`, uniformly, a variance
+    /// `μ² φ̂² / 4` per tangent axis. Measured in session 20 together with
+    /// `friction_load_cap` (`pipeline_seeds -- 40 FIRST --friction-at-rest disk
+    /// --friction-load-cap true`, FIRST = 0, 100, 200; 600 runs): gains are found
+    /// sooner (within 6 samples after their transient: the cube 555 of 600 instead of
+    /// 512, `tilted_box` 428 of 480 instead of 411, the rotated grasp 514 instead of
+    /// 480, `prism_in_corner` 374 instead of 327; clean runs 416 instead of 375 over the
+    /// five scenarios; with the true model, `tests/snis_true_model.rs`, 5 of the cube's
+    /// 100 gains late instead of 17 and still no SNIS alarm inside a segment). It is not
+    /// the default because of what it costs: the cube's wall comes out worse (median
+    /// angle error 18° instead of 12° on seeds 0–39, and on seed 100 the wall is a
+    /// confident copy of the floor), the cube at ten times the paper's sensor noise has
+    /// 8 spurious CF changes over 5 seeds instead of at most 5
+    /// (`tests/sensor_noise.rs`), and folded from 50 Hz the paper's counts come out on 6
+    /// of 8 runs instead of 7 (`tests/engine_rate.rs`).
+    Disk,
 }
 
 /// How an active sign constraint (eqs. 5–7: a contact that would have to pull,
@@ -202,6 +242,8 @@ impl NmskfConfig {
             estimate_friction: true,
             friction_prior_samples: 50.0,
             sliding_pose_noise: None,
+            friction_at_rest: FrictionAtRest::Circle,
+            friction_load_cap: false,
             track_pose_information: false,
         }
     }
@@ -529,6 +571,10 @@ struct Scratch {
     uws: Vec<Vector6<f64>>,
     /// ECs with an active sign constraint.
     neg: Vec<usize>,
+    /// Per EC: the unit normal of its wrench (in `{g}`) and the load that scales its
+    /// friction.
+    units: Vec<nalgebra::Vector3<f64>>,
+    loads: Vec<f64>,
     /// The diagonal of `R_eff` (before `H P Hᵀ` is added).
     rdiag: Vec<f64>,
     /// Buffers of the sign constraints' moment matching.
@@ -1430,9 +1476,11 @@ impl Nmskf {
                     }
                 }
             }
-            // Friction (V-A: ≈ 5 N at 28 N): at a sliding contact a tangential force of
-            // magnitude `μ φ_i` in a direction the model does not know, i.e. a variance
-            // `μ² φ_i² / 2` per tangent axis. Contacts on one face slide together (the
+            // Friction (V-A: ≈ 5 N at 28 N): at a contact whose sliding direction is not
+            // known, a tangential force in a direction the model does not know, of
+            // magnitude up to `μ φ_i` (`FrictionAtRest`: uniform in that disk, a variance
+            // `μ² φ_i² / 4` per tangent axis; on its circle, `/ 2`); along a known sliding
+            // direction, see below. Contacts on one face slide together (the
             // object moves as a rigid body, mostly translating along the face), so their
             // friction forces are taken fully correlated: one random tangential force per
             // face direction, distributed over its contacts in proportion to their
@@ -1441,19 +1489,47 @@ impl Nmskf {
                 let f_total = sample.wrench.fixed_rows::<3>(0).norm();
                 let mut groups = std::mem::take(&mut sc.friction);
                 groups.clear();
-                for (i, b) in blocks.iter().enumerate() {
-                    let model = b.kind.model();
-                    let g = model.wrench_base(&b.lin, &sample.pose);
+                sc.units.clear();
+                sc.units.extend(blocks.iter().map(|b| {
+                    let g = b.kind.model().wrench_base(&b.lin, &sample.pose);
                     let u = nalgebra::Vector3::new(g[0], g[1], g[2]);
                     if u.norm() < 1e-12 {
+                        nalgebra::Vector3::zeros()
+                    } else {
+                        u.normalize()
+                    }
+                }));
+                // The loads: a contact pulling (φ̂ < 0) carries none; with
+                // `friction_load_cap`, a face's contacts together carry at most the
+                // measured force along its normal.
+                sc.loads.clear();
+                sc.loads.extend(phi.iter().take(k).map(|v| v.max(0.0)));
+                if cfg.friction_load_cap {
+                    let f = sample.wrench.fixed_rows::<3>(0);
+                    for i in 0..k {
+                        let u = sc.units[i];
+                        if u == nalgebra::Vector3::zeros() {
+                            continue;
+                        }
+                        let total: f64 = (0..k)
+                            .filter(|&j| sc.units[j].dot(&u) > 0.99)
+                            .map(|j| phi[j].max(0.0))
+                            .sum();
+                        let cap = f.dot(&u).max(0.0);
+                        if total > cap {
+                            sc.loads[i] *= cap / total;
+                        }
+                    }
+                }
+                for (i, b) in blocks.iter().enumerate() {
+                    let model = b.kind.model();
+                    let u = sc.units[i];
+                    if u == nalgebra::Vector3::zeros() {
                         continue;
                     }
-                    let u = u.normalize();
-                    // One contact's friction cannot exceed μ times the measured force; a
-                    // contact pulling (φ̂ < 0) carries none.
-                    let sig = cfg.friction
-                        * phi[i].max(0.0).min(f_total)
-                        * std::f64::consts::FRAC_1_SQRT_2;
+                    // One contact's friction cannot exceed μ times the measured force.
+                    let sig =
+                        cfg.friction * sc.loads[i].min(f_total) * std::f64::consts::FRAC_1_SQRT_2;
                     if sig <= 0.0 {
                         continue;
                     }
@@ -1494,7 +1570,14 @@ impl Nmskf {
                                 [full * along.sqrt(), full * across.sqrt()],
                             )
                         }
-                        None => (*ts, [sig, sig]),
+                        None => {
+                            // The circle: `μ φ̂ / √2` per axis; the disk: `μ φ̂ / 2`.
+                            let sd = match cfg.friction_at_rest {
+                                FrictionAtRest::Circle => sig,
+                                FrictionAtRest::Disk => sig * std::f64::consts::FRAC_1_SQRT_2,
+                            };
+                            (*ts, [sd, sd])
+                        }
                     };
                     for ((t, col), sg) in axes.iter().zip(cols.iter_mut()).zip(sigs) {
                         let mm = c.cross(t);

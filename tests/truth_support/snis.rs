@@ -26,6 +26,8 @@ pub struct Opts {
     pub dense: usize,
     /// Print one line per segment.
     pub verbose: bool,
+    /// `FrictionAtRest::Disk` with `friction_load_cap` instead of the defaults.
+    pub disk: bool,
 }
 
 /// `n_a · n_b = 0` between blocks `a` and `b`: a newly touched face perpendicular to
@@ -151,6 +153,10 @@ pub fn run(name: &str, seed: u64, t: &mut Tally, opts: &Opts) {
     cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     if opts.moment_matching {
         cfg.sign_update = SignUpdate::MomentMatching;
+    }
+    if opts.disk {
+        cfg.friction_at_rest = polyfeat::filter::nmskf::FrictionAtRest::Disk;
+        cfg.friction_load_cap = true;
     }
     let mut f = Nmskf::new(cfg).expect("filter");
     let mut held: Vec<TruthContact> = Vec::new();
