@@ -604,6 +604,10 @@ type FrictionGroup = (
     [Vector6<f64>; 2],
 );
 
+/// Contacts whose normals agree this closely (cosine) are taken to be on one face:
+/// their friction forces are correlated, and their loads share that face's.
+const SAME_FACE_COS: f64 = 0.99;
+
 /// One wrench-base column: the EC kind, its block offset and the mean friction
 /// column added to `G_i` (see [`Slide`]).
 type Key = (EcKind, usize, Vector6<f64>);
@@ -1512,7 +1516,7 @@ impl Nmskf {
                             continue;
                         }
                         let total: f64 = (0..k)
-                            .filter(|&j| sc.units[j].dot(&u) > 0.99)
+                            .filter(|&j| sc.units[j].dot(&u) > SAME_FACE_COS)
                             .map(|j| phi[j].max(0.0))
                             .sum();
                         let cap = f.dot(&u).max(0.0);
@@ -1536,7 +1540,10 @@ impl Nmskf {
                     let c = sample
                         .pose
                         .inverse_transform(&model.contact_point_world(&b.lin, &sample.pose));
-                    let gi = match groups.iter().position(|(n, _, _)| n.dot(&u) > 0.99) {
+                    let gi = match groups
+                        .iter()
+                        .position(|(n, _, _)| n.dot(&u) > SAME_FACE_COS)
+                    {
                         Some(gi) => gi,
                         None => {
                             let a = if u[0].abs() < 0.9 {
