@@ -35,6 +35,18 @@ pub enum ModelFormatArg {
     Ron,
 }
 
+/// `run --friction-at-rest`: the friction of a contact whose sliding direction is
+/// not known.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum FrictionAtRestArg {
+    /// Magnitude `μ φ` in an unknown direction (the default).
+    #[default]
+    Circle,
+    /// Static friction anywhere in `|f| ≤ μ φ`, with a face's loads capped by the
+    /// measured force: gains found sooner, the walls less accurate (README).
+    Disk,
+}
+
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
@@ -69,6 +81,14 @@ pub struct RunArgs {
     /// reduction would then be taken for knowledge.
     #[arg(long = "without-assumption", value_name = "NAME")]
     pub without_assumption: Vec<String>,
+    /// The friction of a contact whose sliding direction is not known (standing still,
+    /// or too slow for its travel to show): `circle` (default), magnitude μφ in an
+    /// unknown direction; `disk`, static friction anywhere in |f| ≤ μφ with a face's
+    /// loads capped by the measured force. The disk finds contact gains sooner (the
+    /// cube: 555 instead of 512 of 600 within 6 samples) but estimates the walls worse
+    /// and raises spurious changes on a noisy sensor (README).
+    #[arg(long, value_enum, default_value_t = FrictionAtRestArg::Circle)]
+    pub friction_at_rest: FrictionAtRestArg,
 }
 
 /// `run --sensor-noise`.
@@ -727,6 +747,10 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
             })?;
     }
     let mut cfg = EngineConfig::from_library(&lib);
+    if a.friction_at_rest == FrictionAtRestArg::Disk {
+        cfg.friction_at_rest = crate::filter::nmskf::FrictionAtRest::Disk;
+        cfg.friction_load_cap = true;
+    }
     let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
     show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {
         path: "<stderr>".into(),
