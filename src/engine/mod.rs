@@ -1088,24 +1088,21 @@ impl<'a> Engine<'a> {
         let t = cf.template;
         // Primitive options.
         let mut prims: Vec<Option<(Selected, Instance)>> = Vec::new();
-        match cf.origin {
-            Some(tid) if !self.lib.transitions[tid].propose.is_empty() => {
-                let ctx = self.context_with(cf, &identity, &bm, &bc);
-                for (i, h) in self.lib.transitions[tid].propose.iter().enumerate() {
-                    if h.excluded {
-                        continue;
-                    }
-                    for inst in h.instantiate(&ctx) {
-                        let sel = Selected {
-                            source: HypSource::Transition(tid, i),
-                            instance: inst.name.clone(),
-                            roles: identity.clone(),
-                        };
-                        prims.push(Some((sel, inst)));
-                    }
+        if let Some(tid) = cf.origin {
+            let ctx = self.context_with(cf, &identity, &bm, &bc);
+            for (i, h) in self.lib.transitions[tid].propose.iter().enumerate() {
+                if h.excluded {
+                    continue;
+                }
+                for inst in h.instantiate(&ctx) {
+                    let sel = Selected {
+                        source: HypSource::Transition(tid, i),
+                        instance: inst.name.clone(),
+                        roles: identity.clone(),
+                    };
+                    prims.push(Some((sel, inst)));
                 }
             }
-            _ => {}
         }
         // No proposal (or every one relies on an assumption turned off): the
         // primitive model is the CF's own contacts.
