@@ -644,3 +644,29 @@ fn kinds_and_names() {
     assert_eq!(EcKind::EdgeEdge.model().n_lift(), 12 + 9 + 27 + 27);
     assert_eq!(EcKind::from_name("x-y"), None);
 }
+
+/// `ContactModel::pose_row_dz` (exact for v-f, the models' own differences otherwise)
+/// against central differences of `pose_row` through `Pose::perturbed`, along random
+/// perturbation directions.
+#[test]
+fn pose_row_derivative_matches_finite_differences() {
+    let mut rng = rng(23);
+    let mut checked = 0;
+    for kind in EcKind::ALL {
+        let model = kind.model();
+        let nl = model.n_lift();
+        for _ in 0..N_POINTS {
+            let pose = pose(&mut rng);
+            let dz = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let mut d = vec![0.0; nl];
+            model.pose_row_dz(&pose, &dz, &mut d);
+            let (mut up, mut dn) = (vec![0.0; nl], vec![0.0; nl]);
+            model.pose_row(&pose.perturbed(&(dz * FD_STEP)), &mut up);
+            model.pose_row(&pose.perturbed(&(dz * -FD_STEP)), &mut dn);
+            let fd: Vec<f64> = (0..nl).map(|i| (up[i] - dn[i]) / (2.0 * FD_STEP)).collect();
+            assert_close_slice("pose_row_dz", kind, &d, &fd, 1e-6);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 3 * N_POINTS);
+}

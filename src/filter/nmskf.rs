@@ -364,9 +364,9 @@ fn zero_padded(m: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
 /// `acc` (see [`LiftedPosterior::pose_noise_information`]; the lower blocks are
 /// their transposes, filled in by [`Nmskf::pose_noise_information`]). With `δz = L ξ`
 /// (`L` a Cholesky factor of `Σ_pose`, `ξ ~ N(0, I)`) and `d_j(κ)` the derivative of
-/// a row of kind `κ` along the column `l_j` (central differences of
-/// [`ContactModel::pose_row`](crate::model::ContactModel::pose_row), which depends on
-/// the pose and the kind only), block `(a, b)` gains `R⁻¹_ab Σ_j d_j(κ_a) d_j(κ_b)ᵀ`.
+/// a row of kind `κ` along the column `l_j`
+/// ([`ContactModel::pose_row_dz`](crate::model::ContactModel::pose_row_dz), which
+/// depends on the pose and the kind only), block `(a, b)` gains `R⁻¹_ab Σ_j d_j(κ_a) d_j(κ_b)ᵀ`.
 fn accumulate_pose_noise_information(
     acc: &mut DMatrix<f64>,
     blocks: &[Block],
@@ -375,12 +375,16 @@ fn accumulate_pose_noise_information(
     ri: &DMatrix<f64>,
     sc: &mut PoseNoiseScratch,
 ) {
-    let Some(l) = sigma_pose.cholesky() else {
+    // The factor of the (configured, constant) pose covariance, computed once.
+    if sc.chol.as_ref().is_none_or(|(sp, _)| sp != sigma_pose) {
+        let Some(l) = sigma_pose.cholesky() else {
+            return;
+        };
+        sc.chol = Some((*sigma_pose, l.l()));
+    }
+    let Some((_, l)) = sc.chol.as_ref() else {
         return;
     };
-    let l = l.l();
-    // The rows are linear in t and smooth in R: a step of a thousandth of the noise.
-    let h = 1e-3;
     sc.kinds.clear();
     for b in blocks {
         if !sc.kinds.contains(&b.kind) {
@@ -393,23 +397,15 @@ fn accumulate_pose_noise_information(
     for (kind, d) in sc.kinds.iter().zip(sc.ds.iter_mut()) {
         let model = kind.model();
         let nl = model.n_lift();
-        sc.up.clear();
-        sc.up.resize(nl, 0.0);
-        sc.dn.clear();
-        sc.dn.resize(nl, 0.0);
         d.clear();
         d.resize(nl * 6, 0.0);
         for j in 0..6 {
-            let dz: Vector6<f64> = l.column(j) * h;
-            model.pose_row(&pose.perturbed(&dz), &mut sc.up);
-            model.pose_row(&pose.perturbed(&-dz), &mut sc.dn);
-            for i in 0..nl {
-                d[i + nl * j] = (sc.up[i] - sc.dn[i]) / (2.0 * h);
-            }
+            let dz: Vector6<f64> = l.column(j).into_owned();
+            model.pose_row_dz(pose, &dz, &mut d[nl * j..nl * (j + 1)]);
         }
     }
-    // Σ_j d_j(κ_a) d_j(κ_b)ᵀ per pair of kinds, as its non-zero entries (row, column,
-    // value), computed on first use (for v-f the R and t parts only: 90 of 169).
+    // Σ_j d_j(κ_a) d_j(κ_b)ᵀ per pair of kinds (n_a × n_b, column-major), computed on
+    // first use.
     sc.outer.resize_with(nk * nk, Vec::new);
     sc.done.clear();
     sc.done.resize(nk * nk, false);
@@ -424,46 +420,32 @@ fn accumulate_pose_noise_information(
             }
             let kb = sc.kinds.iter().position(|x| *x == bb.kind).unwrap_or(0);
             let slot = ka * nk + kb;
+            let (na, nb) = (sc.ds[ka].len() / 6, sc.ds[kb].len() / 6);
             if !sc.done[slot] {
                 let (da, db) = (&sc.ds[ka], &sc.ds[kb]);
-                let (na, nb) = (da.len() / 6, db.len() / 6);
-                // Which of the six derivatives of each row are non-zero (a v-f row's R
-                // part moves with the rotation only, its t part with the translation
-                // only): the terms that are exactly zero leave each sum as it is.
-                let nz = |d: &[f64], nl: usize, r: usize| {
-                    (0..6).fold(0u8, |m, j| m | (u8::from(d[r + nl * j] != 0.0) << j))
-                };
-                sc.mask_a.clear();
-                sc.mask_a.extend((0..na).map(|r| nz(da, na, r)));
                 let m = &mut sc.outer[slot];
                 m.clear();
-                for c in 0..nb {
-                    let mc = nz(db, nb, c);
-                    if mc == 0 {
-                        continue;
-                    }
-                    let dc = &db[c..];
-                    for (r, ma) in sc.mask_a.iter().enumerate() {
-                        let both = ma & mc;
-                        if both == 0 {
+                m.resize(na * nb, 0.0);
+                // Column by column, the six terms in order (a zero term, which leaves the
+                // sum as it is, skipped).
+                for (c, mc) in m.chunks_exact_mut(na).enumerate() {
+                    for (j, daj) in da.chunks_exact(na).enumerate() {
+                        let x = db[c + nb * j];
+                        if x == 0.0 {
                             continue;
                         }
-                        let dr = &da[r..];
-                        let mut v = 0.0;
-                        for j in 0..6 {
-                            if both & (1 << j) != 0 {
-                                v += dr[na * j] * dc[nb * j];
-                            }
-                        }
-                        if v != 0.0 {
-                            m.push((r, c, v));
+                        for (e, d) in mc.iter_mut().zip(daj) {
+                            *e += d * x;
                         }
                     }
                 }
                 sc.done[slot] = true;
             }
-            for &(r, c, v) in sc.outer[slot].iter() {
-                am[(bb.offset + c) * n + ba.offset + r] += w * v;
+            for (c, mc) in sc.outer[slot].chunks_exact(na).enumerate() {
+                let col = &mut am[(bb.offset + c) * n + ba.offset..][..na];
+                for (e, v) in col.iter_mut().zip(mc) {
+                    *e += w * v;
+                }
             }
         }
     }
@@ -472,13 +454,12 @@ fn accumulate_pose_noise_information(
 /// Reused buffers of [`accumulate_pose_noise_information`].
 #[derive(Clone, Debug, Default)]
 struct PoseNoiseScratch {
+    /// `Σ_pose` and its Cholesky factor `L`.
+    chol: Option<(Matrix6<f64>, Matrix6<f64>)>,
     kinds: Vec<EcKind>,
     ds: Vec<Vec<f64>>,
-    up: Vec<f64>,
-    dn: Vec<f64>,
-    outer: Vec<Vec<(usize, usize, f64)>>,
+    outer: Vec<Vec<f64>>,
     done: Vec<bool>,
-    mask_a: Vec<u8>,
 }
 
 /// The NMSKF of one contact formation.

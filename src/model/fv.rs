@@ -161,6 +161,22 @@ impl ContactModel for FaceVertex {
         0.0
     }
 
+    /// The row `[Rᵀ; −Rᵀt; −1]` along `[δt; δθ]` (`R → R exp([δθ]×)`): `Rᵀ` moves by
+    /// `−[δθ]× Rᵀ`, so `−Rᵀt` by `[δθ]× Rᵀ t − Rᵀ δt`.
+    fn pose_row_dz(&self, pose: &Pose, dz: &Vector6<f64>, out: &mut [f64]) {
+        let dth = Vector3::new(dz[3], dz[4], dz[5]);
+        let dr = pose.r * skew(&dth);
+        let dtau = dth.cross(&(pose.r.transpose() * pose.t))
+            - pose.r.transpose() * Vector3::new(dz[0], dz[1], dz[2]);
+        for i in 0..3 {
+            for j in 0..3 {
+                out[3 * i + j] = dr[(j, i)];
+            }
+            out[9 + i] = dtau[i];
+        }
+        out[12] = 0.0;
+    }
+
     fn wrench_base_from_lift(&self, xl: &[f64], pose: &Pose) -> Vector6<f64> {
         let r = &pose.r;
         let tau = r.transpose() * pose.t;

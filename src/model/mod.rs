@@ -93,6 +93,28 @@ pub trait ContactModel: Sync {
     /// The pose equation as a linear function of the lift: writes `H(z)` into `row`
     /// and returns `c(z)` so that `h(x, z) = H(z) · g(x) + c(z)` exactly.
     fn pose_row(&self, pose: &Pose, row: &mut [f64]) -> f64;
+    /// The derivative of [`ContactModel::pose_row`]'s row `H(z)` along the pose
+    /// perturbation `dz = [δt; δθ]` (as in [`Pose::perturbed`]), into `out` (length
+    /// `n_lift`). The default takes central differences with the step `10⁻³ dz`; a
+    /// model whose row is affine in `(R, t)` gives it exactly.
+    fn pose_row_dz(&self, pose: &Pose, dz: &nalgebra::Vector6<f64>, out: &mut [f64]) {
+        let nl = self.n_lift();
+        let h = 1e-3;
+        // `out` holds the row one side, `dn` the other (on the stack for the kinds here).
+        let mut stack = [0.0; 96];
+        let mut heap = Vec::new();
+        let dn = if nl <= stack.len() {
+            &mut stack[..nl]
+        } else {
+            heap.resize(nl, 0.0);
+            &mut heap[..]
+        };
+        self.pose_row(&pose.perturbed(&(dz * h)), out);
+        self.pose_row(&pose.perturbed(&(dz * -h)), dn);
+        for (o, d) in out.iter_mut().zip(dn.iter()) {
+            *o = (*o - d) / (2.0 * h);
+        }
+    }
     /// The wrench base evaluated from a lifted state `x′`.
     fn wrench_base_from_lift(&self, xl: &[f64], pose: &Pose) -> Vector6<f64>;
     /// `∂G/∂x′` (6 × n_lift, row-major into `out`).

@@ -135,6 +135,19 @@ impl ContactModel for VertexFace {
         0.0
     }
 
+    /// The row `[R; t; −1]` is linear in `(R, t)`: along `[δt; δθ]` it moves by
+    /// `[R [δθ]×; δt; 0]`.
+    fn pose_row_dz(&self, pose: &Pose, dz: &Vector6<f64>, out: &mut [f64]) {
+        let dr = pose.r * skew(&Vector3::new(dz[3], dz[4], dz[5]));
+        for i in 0..3 {
+            for j in 0..3 {
+                out[3 * i + j] = dr[(i, j)];
+            }
+            out[9 + i] = dz[i];
+        }
+        out[12] = 0.0;
+    }
+
     fn wrench_base_from_lift(&self, xl: &[f64], pose: &Pose) -> Vector6<f64> {
         let mut g = Vector6::zeros();
         let r = &pose.r;
