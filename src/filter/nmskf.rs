@@ -1211,6 +1211,7 @@ impl Nmskf {
         let mlin = &mlin_v;
         // Bilateral least squares (no sign constraint): the linearisation point of the
         // wrench equations.
+        let mut factors = None;
         let rank = decompose_ls(
             whiten,
             &keys,
@@ -1222,6 +1223,7 @@ impl Nmskf {
             &mut phi,
             &mut phi_std,
             &mut null,
+            &mut factors,
         );
         let rank = match rank {
             Some(r) => r,
@@ -1281,17 +1283,25 @@ impl Nmskf {
             neg.extend((0..k).filter(|&i| phi[i] < 0.0 && phi_std[i] < 1e5));
         }
         if !neg.is_empty() {
-            let mut gw = DMatrix::zeros(6, k);
-            for (i, key) in keys.iter().enumerate() {
-                gw.set_column(i, &(*whiten * base_column(key, mlin, sample)));
-            }
-            match gw.pseudo_inverse(1e-12) {
-                Ok(pinv) => {
-                    for &i in neg.iter() {
-                        urows.push(pinv.row(i).transpose().fixed_rows::<6>(0).into_owned());
-                    }
+            // `(W Ĝ)⁺` from the SVD of the decomposition above where it made one (the
+            // same matrix, the base at `g(x̂)`), else from its own.
+            if let Some(f) = &factors {
+                for &i in neg.iter() {
+                    urows.push(f.pinv_row(i, 1e-12));
                 }
-                Err(_) => neg.clear(),
+            } else {
+                let mut gw = DMatrix::zeros(6, k);
+                for (i, key) in keys.iter().enumerate() {
+                    gw.set_column(i, &(*whiten * base_column(key, mlin, sample)));
+                }
+                match gw.pseudo_inverse(1e-12) {
+                    Ok(pinv) => {
+                        for &i in neg.iter() {
+                            urows.push(pinv.row(i).transpose().fixed_rows::<6>(0).into_owned());
+                        }
+                    }
+                    Err(_) => neg.clear(),
+                }
             }
         }
         let n_s = neg.len();
@@ -2076,14 +2086,33 @@ fn decompose(
     null: &mut Matrix6<f64>,
 ) -> Option<usize> {
     let k = all.len();
-    let rank = decompose_ls(whiten, all, mu, sample, ww, rank_tol, ridge, phi, std, null)?;
+    let mut factors = None;
+    let rank = decompose_ls(
+        whiten,
+        all,
+        mu,
+        sample,
+        ww,
+        rank_tol,
+        ridge,
+        phi,
+        std,
+        null,
+        &mut factors,
+    )?;
     if ridge > 0.0 || phi.iter().all(|v| *v >= 0.0) {
         return Some(rank);
     }
+    // The whitened columns once: the active set decomposes subsets of them.
+    let cols: Vec<Vector6<f64>> = all
+        .iter()
+        .map(|b| whiten * base_column(b, mu, sample))
+        .collect();
     // Active set (rare: only when a coordinate came out negative).
     let mut active: Vec<usize> = (0..k).collect();
     let (mut sp, mut ss) = (phi.clone(), std.clone());
     let mut r = rank;
+    let mut sub = Vec::with_capacity(k);
     while active.len() > 1 {
         let (imin, vmin) =
             sp.iter().enumerate().fold(
@@ -2094,9 +2123,17 @@ fn decompose(
             break;
         }
         active.remove(imin);
-        let sub: Vec<Key> = active.iter().map(|&i| all[i]).collect();
-        r = decompose_ls(
-            whiten, &sub, mu, sample, ww, rank_tol, 0.0, &mut sp, &mut ss, null,
+        sub.clear();
+        sub.extend(active.iter().map(|&i| cols[i]));
+        r = decompose_cols(
+            &sub,
+            ww,
+            rank_tol,
+            0.0,
+            &mut sp,
+            &mut ss,
+            null,
+            &mut factors,
         )?;
     }
     let last_negative = active.len() == 1 && sp.first().is_some_and(|v| *v < 0.0);
@@ -2123,9 +2160,10 @@ fn base_column(b: &Key, mu: &DVector<f64>, sample: &Sample) -> Vector6<f64> {
 /// base `W Ĝ` (relative singular-value tolerance `rank_tol`) and, in the first
 /// `6 − rank` columns of `null`, an orthonormal basis of the complement of its span.
 ///
-/// Up to 6 ECs: one fixed-size SVD of `W Ĝ` padded to 6 × 6. More ECs: the symmetric
-/// eigen-decomposition of `W Ĝ Ĝᵀ Wᵀ` (6 × 6). No heap allocation once `phi` and
-/// `std` have grown to `k`. `None` if the base is not finite or the SVD fails.
+/// Up to 6 ECs: the truncated SVD of `W Ĝ` ([`Svd6::of_base`]), left in `factors`.
+/// More ECs: the symmetric eigen-decomposition of `W Ĝ Ĝᵀ Wᵀ` (6 × 6). No heap
+/// allocation up to 16 ECs once `phi` and `std` have grown to `k`. `None` if the base
+/// is not finite.
 #[allow(clippy::too_many_arguments)]
 fn decompose_ls(
     whiten: &Matrix6<f64>,
@@ -2138,13 +2176,44 @@ fn decompose_ls(
     phi: &mut Vec<f64>,
     std: &mut Vec<f64>,
     null: &mut Matrix6<f64>,
+    factors: &mut Option<Svd6>,
 ) -> Option<usize> {
-    let k = blocks.len();
+    // The columns on the stack up to 16 ECs: this runs several times a sample.
+    const STACK: usize = 16;
+    let col = |b: &Key| whiten * base_column(b, mu, sample);
+    let mut stack = [Vector6::zeros(); STACK];
+    let heap: Vec<Vector6<f64>>;
+    let cols: &[Vector6<f64>] = if blocks.len() <= STACK {
+        for (slot, b) in stack.iter_mut().zip(blocks) {
+            *slot = col(b);
+        }
+        &stack[..blocks.len()]
+    } else {
+        heap = blocks.iter().map(col).collect();
+        &heap
+    };
+    decompose_cols(cols, ww, rank_tol, ridge, phi, std, null, factors)
+}
+
+/// [`decompose_ls`] of the whitened base columns `W Ĝ_i`.
+#[allow(clippy::too_many_arguments)]
+fn decompose_cols(
+    cols: &[Vector6<f64>],
+    ww: &Vector6<f64>,
+    rank_tol: f64,
+    ridge: f64,
+    phi: &mut Vec<f64>,
+    std: &mut Vec<f64>,
+    null: &mut Matrix6<f64>,
+    factors: &mut Option<Svd6>,
+) -> Option<usize> {
+    let k = cols.len();
     phi.clear();
     phi.resize(k, 0.0);
     std.clear();
     std.resize(k, 0.0);
     *null = Matrix6::zeros();
+    *factors = None;
     if k == 0 {
         *null = Matrix6::identity();
         return Some(0);
@@ -2152,15 +2221,13 @@ fn decompose_ls(
     let mut c = 0;
     if k <= MAX_FIXED {
         let mut gw = Matrix6::zeros();
-        for (i, b) in blocks.iter().enumerate() {
-            gw.set_column(i, &(whiten * base_column(b, mu, sample)));
+        for (i, g) in cols.iter().enumerate() {
+            gw.set_column(i, g);
         }
         if !gw.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let svd = gw.try_svd_unordered(true, true, f64::EPSILON * 5.0, 10_000)?;
-        let (u, vt) = (svd.u?, svd.v_t?);
-        let sv = svd.singular_values;
+        let Svd6 { u, sv, vt } = Svd6::of_base(&gw, k, rank_tol);
         let thr = sv.max() * rank_tol;
         for j in 0..6 {
             let s = sv[j];
@@ -2183,13 +2250,10 @@ fn decompose_ls(
                 }
             }
         }
+        *factors = Some(Svd6 { u, sv, vt });
     } else {
-        let cols: Vec<Vector6<f64>> = blocks
-            .iter()
-            .map(|b| whiten * base_column(b, mu, sample))
-            .collect();
         let mut ggt = Matrix6::zeros();
-        for g in &cols {
+        for g in cols {
             ggt += g * g.transpose();
         }
         if !ggt.iter().all(|v| v.is_finite()) {
@@ -2225,6 +2289,181 @@ fn decompose_ls(
         *v = v.sqrt();
     }
     Some(6 - c)
+}
+
+/// A singular value decomposition `A = U diag(sv) Vᵀ` of a 6 × k wrench base (k ≤ 6,
+/// padded with zero columns to 6 × 6), truncated at its rank `r`: the first `r`
+/// columns of `U` span the range, with the singular values above the rank tolerance;
+/// the other `6 − r` are an orthonormal basis of its complement, with singular value 0.
+/// Rows `0..r` of `Vᵀ` hold the right singular vectors of the range, the next `k − r`
+/// those of the singular values dropped, then zeros.
+#[derive(Clone, Copy, Debug)]
+struct Svd6 {
+    u: Matrix6<f64>,
+    sv: Vector6<f64>,
+    vt: Matrix6<f64>,
+}
+
+impl Svd6 {
+    /// The truncated SVD of the first `k` columns of `gw`, the singular values up to
+    /// `rank_tol` times the largest taken as zero, by one-sided (Hestenes) Jacobi: plane
+    /// rotations of column pairs until every pair is orthogonal to rounding, the
+    /// rotations accumulated in `V`; then `s_j = |a_j|`, `u_j = a_j / s_j`, and the
+    /// complement of the range from [`complete_basis`]. Accurate for the small singular
+    /// values too, and with no heap allocation. The pairs go in round-robin order, so
+    /// that the angles of a round (disjoint pairs) are computed side by side: each is a
+    /// chain of square roots and divisions, which in the cyclic order waited on one
+    /// another. (It replaces nalgebra's SVD of the base padded to 6 × 6, which this ran
+    /// up to three times a sample.)
+    // Indexed loops: the rotations and the columns of `U`, `Vᵀ` as in the formulas.
+    #[allow(clippy::needless_range_loop)]
+    fn of_base(gw: &Matrix6<f64>, k: usize, rank_tol: f64) -> Svd6 {
+        let k = k.min(6);
+        let mut a = [[0.0f64; 6]; 6];
+        let mut v = [[0.0f64; 6]; 6];
+        for j in 0..k {
+            for i in 0..6 {
+                a[j][i] = gw[(i, j)];
+            }
+            v[j][j] = 1.0;
+        }
+        let dot = |x: &[f64; 6], y: &[f64; 6]| (0..6).map(|i| x[i] * y[i]).sum::<f64>();
+        // Round-robin ordering: each round rotates disjoint pairs, whose angles are
+        // independent (computed side by side, then applied); every pair once a sweep.
+        let kk = k + k % 2;
+        let mut order = [0usize, 1, 2, 3, 4, 5];
+        for _sweep in 0..60 {
+            let mut rotated = false;
+            for _round in 0..kk.saturating_sub(1) {
+                let mut rots = [(0usize, 0usize, 1.0f64, 0.0f64); 3];
+                let mut nr = 0;
+                for i in 0..kk / 2 {
+                    let (p, q) = (order[i], order[kk - 1 - i]);
+                    if p >= k || q >= k {
+                        continue;
+                    }
+                    let (alpha, beta, gamma) =
+                        (dot(&a[p], &a[p]), dot(&a[q], &a[q]), dot(&a[p], &a[q]));
+                    if gamma == 0.0 || gamma.abs() <= f64::EPSILON * (alpha * beta).sqrt() {
+                        continue;
+                    }
+                    let zeta = (beta - alpha) / (2.0 * gamma);
+                    let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+                    let c = 1.0 / (1.0 + t * t).sqrt();
+                    rots[nr] = (p, q, c, c * t);
+                    nr += 1;
+                }
+                rotated |= nr > 0;
+                for &(p, q, c, s) in &rots[..nr] {
+                    for m in [&mut a, &mut v] {
+                        for i in 0..6 {
+                            let (x, y) = (m[p][i], m[q][i]);
+                            m[p][i] = c * x - s * y;
+                            m[q][i] = s * x + c * y;
+                        }
+                    }
+                }
+                // Keep the first index, turn the others by one place.
+                order[1..kk].rotate_right(1);
+            }
+            if !rotated {
+                break;
+            }
+        }
+        let norms: [f64; 6] =
+            std::array::from_fn(|j| if j < k { dot(&a[j], &a[j]).sqrt() } else { 0.0 });
+        let thr = norms.iter().copied().fold(0.0, f64::max) * rank_tol;
+        let mut out = Svd6 {
+            u: Matrix6::zeros(),
+            sv: Vector6::zeros(),
+            vt: Matrix6::zeros(),
+        };
+        let kept = (0..k).filter(|&j| norms[j] > thr && norms[j] > 0.0);
+        let dropped = (0..k).filter(|&j| !(norms[j] > thr && norms[j] > 0.0));
+        let mut r = 0;
+        for j in kept {
+            for i in 0..6 {
+                out.u[(i, r)] = a[j][i] / norms[j];
+            }
+            out.sv[r] = norms[j];
+            for i in 0..k {
+                out.vt[(r, i)] = v[j][i];
+            }
+            r += 1;
+        }
+        for (row, j) in (r..).zip(dropped) {
+            for i in 0..k {
+                out.vt[(row, i)] = v[j][i];
+            }
+        }
+        complete_basis(&mut out.u, r);
+        out
+    }
+
+    /// Row `i` of the pseudo-inverse `A⁺ = V diag(1/sv) Uᵀ` of the truncated
+    /// decomposition (the same truncation as the coordinates `φ̂ = A⁺ W w` it
+    /// differentiates), the singular values up to `eps` also taken as zero.
+    fn pinv_row(&self, i: usize, eps: f64) -> Vector6<f64> {
+        let mut row = Vector6::zeros();
+        for j in 0..6 {
+            let s = self.sv[j];
+            if s > eps {
+                row += self.u.column(j) * (self.vt[(j, i)] / s);
+            }
+        }
+        row
+    }
+}
+
+/// Columns `r..6` of `u` from its orthonormal columns `0..r`: an orthonormal basis of
+/// their complement, the last `6 − r` columns of `Q = H_0 ⋯ H_{r−1}` in the Householder
+/// QR of the first `r`.
+#[allow(clippy::needless_range_loop)] // The reflections' rows `i..6`, as in the formulas.
+fn complete_basis(u: &mut Matrix6<f64>, r: usize) {
+    let r = r.min(6);
+    let mut a = [[0.0f64; 6]; 6];
+    for (c, col) in a.iter_mut().enumerate().take(r) {
+        for (i, x) in col.iter_mut().enumerate() {
+            *x = u[(i, c)];
+        }
+    }
+    // `Q` by columns.
+    let mut q = [[0.0f64; 6]; 6];
+    for (c, col) in q.iter_mut().enumerate() {
+        col[c] = 1.0;
+    }
+    for i in 0..r {
+        let norm = (i..6).map(|t| a[i][t] * a[i][t]).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if a[i][i] > 0.0 { -norm } else { norm };
+        let mut h = [0.0f64; 6];
+        h[i..6].copy_from_slice(&a[i][i..6]);
+        h[i] -= alpha;
+        let hh: f64 = (i..6).map(|t| h[t] * h[t]).sum();
+        if hh == 0.0 {
+            continue;
+        }
+        // a ← H a (columns i..r), q ← q H (rows of q against h), H = I − 2 h hᵀ / hᵀh.
+        for col in a.iter_mut().take(r).skip(i) {
+            let f = 2.0 * (i..6).map(|t| h[t] * col[t]).sum::<f64>() / hh;
+            for t in i..6 {
+                col[t] -= f * h[t];
+            }
+        }
+        for row in 0..6 {
+            let f = 2.0 * (i..6).map(|t| q[t][row] * h[t]).sum::<f64>() / hh;
+            for t in i..6 {
+                q[t][row] -= f * h[t];
+            }
+        }
+    }
+    for (c, col) in q.iter().enumerate().skip(r) {
+        for (i, x) in col.iter().enumerate() {
+            u[(i, c)] = *x;
+        }
+    }
 }
 
 /// The unilateral constraints (eqs. 5–7) of the sign rows `mt..m` as probit factors,
@@ -2517,7 +2756,82 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{inverse_mills, sign_moment_match, SignScratch};
+    use super::{inverse_mills, sign_moment_match, SignScratch, Svd6};
+    use nalgebra::{DMatrix, Matrix6, Vector6};
+    use rand::{Rng, SeedableRng};
+
+    /// The Jacobi SVD of a base (1 to 6 columns; some tiny, some huge, some along an
+    /// axis, some rank-deficient, and zero) against its definition: `U` orthogonal,
+    /// `A = U Σ Vᵀ` to rounding where the base has full rank and to the truncation where
+    /// it has not, the singular values those of nalgebra's SVD, and the pseudo-inverse
+    /// rows those of nalgebra's pseudo-inverse of the unpadded 6 × k base.
+    #[test]
+    fn the_jacobi_svd_of_the_base_gives_its_pseudo_inverse() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut checked = 0;
+        for k in 1..=6 {
+            for trial in 0..40 {
+                let scale = [1.0, 1e-7, 1e5][trial % 3];
+                let mut gw = Matrix6::zeros();
+                for c in 0..k {
+                    let col = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0) * scale);
+                    gw.set_column(c, &col);
+                }
+                if trial % 10 == 0 {
+                    // Along an axis.
+                    let mut col = Vector6::zeros();
+                    col[trial / 10] = -scale;
+                    gw.set_column(0, &col);
+                }
+                // Rank-deficient bases: a column a combination of two others, or zero.
+                let deficient = k > 2 && trial % 4 == 1;
+                if deficient {
+                    let c = gw.column(0) * 0.3 - gw.column(1) * 1.7;
+                    gw.set_column(k - 1, &c);
+                }
+                if trial == 39 {
+                    gw = Matrix6::zeros();
+                }
+                let f = Svd6::of_base(&gw, k, 1e-6);
+                let orth = (f.u.transpose() * f.u - Matrix6::identity()).abs().max();
+                assert!(orth < 1e-13, "k {k}: U not orthogonal: {orth:e}");
+                let rec = f.u * Matrix6::from_diagonal(&f.sv) * f.vt;
+                let tol = if deficient { 1e-12 } else { 1e-13 } * scale;
+                assert!((rec - gw).abs().max() <= tol, "k {k}: A ≠ U Σ Vᵀ");
+                let mut mine: Vec<f64> = f.sv.iter().copied().filter(|s| *s > 0.0).collect();
+                let sub = DMatrix::from_column_slice(6, k, &gw.as_slice()[..6 * k]);
+                let svd = sub.clone().svd(false, false);
+                let smax = svd.singular_values.max();
+                let mut theirs: Vec<f64> = svd
+                    .singular_values
+                    .iter()
+                    .copied()
+                    .filter(|s| *s > 1e-6 * smax && *s > 0.0)
+                    .collect();
+                mine.sort_by(f64::total_cmp);
+                theirs.sort_by(f64::total_cmp);
+                assert_eq!(mine.len(), theirs.len(), "k {k}: rank");
+                for (a, b) in mine.iter().zip(&theirs) {
+                    assert!((a - b).abs() <= 1e-12 * smax, "k {k}: σ {a} vs {b}");
+                }
+                let pinv = sub.pseudo_inverse(1e-6 * smax.max(1e-300)).unwrap();
+                let pmax = pinv.abs().max().max(1e-300);
+                for i in 0..k {
+                    let row = f.pinv_row(i, 1e-300);
+                    for q in 0..6 {
+                        assert!(
+                            (row[q] - pinv[(i, q)]).abs() <= 1e-10 * pmax,
+                            "k {k} row {i}: {} vs {}",
+                            row[q],
+                            pinv[(i, q)]
+                        );
+                    }
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 240);
+    }
 
     /// `N(x; µ, P)` up to its constant, for a 2 × 2 `P`.
     fn gauss2(x: [f64; 2], mu: [f64; 2], p: [[f64; 2]; 2]) -> f64 {
