@@ -564,6 +564,8 @@ struct Scratch {
     friction: Vec<FrictionGroup>,
     /// Buffers of the pose-noise information.
     pose_noise: PoseNoiseScratch,
+    /// The stacked `R⁻¹_ab r_a` of the pose information's column pass.
+    stacked: Vec<f64>,
 }
 
 /// The tested equations of one update (pose rows and the wrench rows outside the span).
@@ -1642,35 +1644,43 @@ impl Nmskf {
                     y[bi] = row.iter().zip(xl).map(|(r, x)| r * x).sum::<f64>() - sc.e0[bi];
                 }
                 // Block (a, b) += R⁻¹_ab r_a r_bᵀ for a ≤ b only (the lower blocks are
-                // their transposes, filled in by `pose_information`), one contiguous
-                // column of the (column-major) matrix at a time.
+                // their transposes, filled in by `pose_information`): for each column
+                // of block b, one pass down the rows of all the blocks a ≤ b at once,
+                // `+= u r_b,col` with `u` the stacked `R⁻¹_ab r_a`.
                 let pm = pose_info.as_mut_slice();
-                let mut wra = [0.0; 64];
+                let u = &mut sc.stacked;
+                for (bi, bb) in blocks.iter().enumerate() {
+                    let nlb = bb.kind.model().n_lift();
+                    let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
+                    let upper = &blocks[..=bi];
+                    let len = upper
+                        .iter()
+                        .map(|ba| ba.offset + ba.kind.model().n_lift())
+                        .max()
+                        .unwrap_or(0);
+                    u.clear();
+                    u.resize(len, 0.0);
+                    for (ai, ba) in upper.iter().enumerate() {
+                        let nla = ba.kind.model().n_lift();
+                        let ra = &sc.h[ai * n + ba.offset..ai * n + ba.offset + nla];
+                        let w = 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]);
+                        for (d, va) in u[ba.offset..ba.offset + nla].iter_mut().zip(ra) {
+                            *d = w * va;
+                        }
+                    }
+                    for (ib, vb) in rb.iter().enumerate() {
+                        let c0 = (bb.offset + ib) * n;
+                        for (e, d) in pm[c0..c0 + len].iter_mut().zip(u.iter()) {
+                            *e += d * vb;
+                        }
+                    }
+                }
                 for (ai, ba) in blocks.iter().enumerate() {
                     let nla = ba.kind.model().n_lift();
                     let ra = &sc.h[ai * n + ba.offset..ai * n + ba.offset + nla];
                     let mut wy = 0.0;
-                    for (bi, bb) in blocks.iter().enumerate() {
-                        let w = 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]);
-                        wy += w * y[bi];
-                        if bi < ai {
-                            continue;
-                        }
-                        let nlb = bb.kind.model().n_lift();
-                        let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
-                        for (chunk_start, chunk) in ra.chunks(wra.len()).enumerate() {
-                            let o = chunk_start * wra.len();
-                            let wr = &mut wra[..chunk.len()];
-                            for (d, va) in wr.iter_mut().zip(chunk) {
-                                *d = w * va;
-                            }
-                            for (ib, vb) in rb.iter().enumerate() {
-                                let c0 = (bb.offset + ib) * n + ba.offset + o;
-                                for (e, d) in pm[c0..c0 + chunk.len()].iter_mut().zip(wr.iter()) {
-                                    *e += d * vb;
-                                }
-                            }
-                        }
+                    for (bi, yb) in y.iter().enumerate() {
+                        wy += 0.5 * (ri[(ai, bi)] + ri[(bi, ai)]) * yb;
                     }
                     for (ia, va) in ra.iter().enumerate() {
                         pose_eta[ba.offset + ia] += va * wy;
@@ -2633,8 +2643,8 @@ fn all_finite(xs: &[f64]) -> bool {
 }
 
 /// `P ← P − Σ_r v_r v_rᵀ` on the upper triangle of `P` (column-major `n × n`), each
-/// entry as `p_ij − (v_0i v_0j + v_1i v_1j + …)` summed in the order of the rows. Two
-/// columns at a time: the elements `v_ri` they share are loaded once.
+/// entry as `p_ij − (v_0i v_0j + v_1i v_1j + …)` summed in the order of the rows. Four
+/// columns at a time, then two: the elements `v_ri` they share are loaded once.
 fn downdate_upper<const R: usize>(p: &mut [f64], n: usize, v: [&[f64]; R]) {
     let v = v.map(|vr| &vr[..n]);
     let entry = |i: usize, a: &[f64; R]| {
@@ -2645,6 +2655,44 @@ fn downdate_upper<const R: usize>(p: &mut [f64], n: usize, v: [&[f64]; R]) {
         s
     };
     let mut j = 0;
+    while j + 4 <= n {
+        let cs: [[f64; R]; 4] = std::array::from_fn(|c| std::array::from_fn(|q| v[q][j + c]));
+        let (c0, rest) = p[j * n..(j + 4) * n].split_at_mut(n);
+        let (c1, rest) = rest.split_at_mut(n);
+        let (c2, c3) = rest.split_at_mut(n);
+        let len = j + 1;
+        let vs = v.map(|vr| &vr[..len]);
+        {
+            let (c0, c1, c2, c3) = (
+                &mut c0[..len],
+                &mut c1[..len],
+                &mut c2[..len],
+                &mut c3[..len],
+            );
+            for i in 0..len {
+                let x = vs[0][i];
+                let mut s = [x * cs[0][0], x * cs[1][0], x * cs[2][0], x * cs[3][0]];
+                for q in 1..R {
+                    let x = vs[q][i];
+                    for (sc, c) in s.iter_mut().zip(&cs) {
+                        *sc += x * c[q];
+                    }
+                }
+                c0[i] -= s[0];
+                c1[i] -= s[1];
+                c2[i] -= s[2];
+                c3[i] -= s[3];
+            }
+        }
+        // The entries of the diagonal block below the common rows.
+        c1[len] -= entry(len, &cs[1]);
+        c2[len] -= entry(len, &cs[2]);
+        c2[len + 1] -= entry(len + 1, &cs[2]);
+        c3[len] -= entry(len, &cs[3]);
+        c3[len + 1] -= entry(len + 1, &cs[3]);
+        c3[len + 2] -= entry(len + 2, &cs[3]);
+        j += 4;
+    }
     while j + 2 <= n {
         let a: [f64; R] = std::array::from_fn(|q| v[q][j]);
         let b: [f64; R] = std::array::from_fn(|q| v[q][j + 1]);
@@ -2676,7 +2724,7 @@ fn downdate_upper<const R: usize>(p: &mut [f64], n: usize, v: [&[f64]; R]) {
 /// `out_r = P h_rᵀ` for `R` rows `h_r` of length `n` that are zero outside the columns
 /// `j0..j1` (`P` column-major `n × n`). Each entry is summed over `j` in ascending order
 /// from zero, skipping the zero elements of `h_r`: the sums of adding `P[:, j] h_rj`
-/// column by column, bit for bit. Eight entries of every row are kept in registers
+/// column by column, bit for bit. Eight (then four) entries of every row are kept in registers
 /// while the columns are read, so each column of `P` is loaded once for the `R` rows and
 /// no partial sum goes through memory.
 fn p_times_rows<const R: usize>(
@@ -2686,15 +2734,21 @@ fn p_times_rows<const R: usize>(
     (j0, j1): (usize, usize),
     out: [&mut [f64]; R],
 ) {
-    const L: usize = 8;
     if n == 0 {
         return;
     }
     let w = j1 - j0;
     let h = h.map(|hr| &hr[j0..j1]);
     let p = &p[j0 * n..j1 * n];
-    let mut i0 = 0;
-    while i0 + L <= n {
+    /// Entries `i0..i0 + L` of every output row.
+    fn chunk<const R: usize, const L: usize>(
+        p: &[f64],
+        n: usize,
+        w: usize,
+        h: &[&[f64]; R],
+        i0: usize,
+        out: &mut [&mut [f64]; R],
+    ) {
         let mut acc = [[0.0f64; L]; R];
         for (jj, pc) in p.chunks_exact(n).enumerate().take(w) {
             let pc: &[f64; L] = pc[i0..i0 + L].try_into().unwrap();
@@ -2711,7 +2765,16 @@ fn p_times_rows<const R: usize>(
         for r in 0..R {
             out[r][i0..i0 + L].copy_from_slice(&acc[r]);
         }
-        i0 += L;
+    }
+    let mut out = out;
+    let mut i0 = 0;
+    while i0 + 8 <= n {
+        chunk::<R, 8>(p, n, w, &h, i0, &mut out);
+        i0 += 8;
+    }
+    if i0 + 4 <= n {
+        chunk::<R, 4>(p, n, w, &h, i0, &mut out);
+        i0 += 4;
     }
     for i in i0..n {
         let mut acc = [0.0f64; R];
@@ -3029,6 +3092,106 @@ mod tests {
 
     /// The inverse Mills ratio against `ϕ(z) / Φ(z)` from statrs' normal distribution,
     /// its value at 0 (`2 ϕ(0) = √(2/π)`) and its limit `−z` (`z → −∞`).
+    /// `P hᵀ` by blocks of eight and four entries against the column-by-column sums, bit
+    /// for bit, for 1 to 3 rows with zeros and a restricted span, at sizes around the
+    /// block widths.
+    #[test]
+    fn p_times_rows_equals_the_column_sums() {
+        fn check<const R: usize>(n: usize, span: (usize, usize)) {
+            let p: Vec<f64> = (0..n * n).map(|e| (e as f64 * 0.37).sin()).collect();
+            let h: Vec<Vec<f64>> = (0..R)
+                .map(|r| {
+                    (0..n)
+                        .map(|j| {
+                            let inside = (span.0..span.1).contains(&j);
+                            let zero = (j + r) % 3 == 0;
+                            if inside && !zero {
+                                ((j * 5 + r) as f64 * 0.71).cos()
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut out: Vec<Vec<f64>> = vec![vec![f64::NAN; n]; R];
+            {
+                let mut it = out.iter_mut();
+                let outs: [&mut [f64]; R] = std::array::from_fn(|_| &mut it.next().unwrap()[..]);
+                super::p_times_rows::<R>(&p, n, std::array::from_fn(|r| &h[r][..]), span, outs);
+            }
+            for r in 0..R {
+                for i in 0..n {
+                    let mut want = 0.0;
+                    for j in span.0..span.1 {
+                        if h[r][j] != 0.0 {
+                            want += p[i + j * n] * h[r][j];
+                        }
+                    }
+                    assert_eq!(
+                        out[r][i].to_bits(),
+                        want.to_bits(),
+                        "R {R} n {n} ({r}, {i})"
+                    );
+                }
+            }
+        }
+        let mut sizes = 0;
+        for n in [1usize, 3, 4, 5, 7, 8, 11, 12, 13, 26, 104] {
+            for span in [(0, n), (n / 3, n - n / 4)] {
+                check::<1>(n, span);
+                check::<2>(n, span);
+                check::<3>(n, span);
+            }
+            sizes += 1;
+        }
+        assert_eq!(sizes, 11);
+    }
+
+    /// The blocked downdate against the entry-by-entry formula, bit for bit (the same
+    /// sums in the same order), for 1 to 4 rows and sizes around the block widths; the
+    /// lower triangle is left alone.
+    #[test]
+    fn downdate_upper_equals_the_entrywise_sums() {
+        #[allow(clippy::needless_range_loop)] // The formula's indices.
+        fn check<const R: usize>(n: usize) {
+            let v: Vec<Vec<f64>> = (0..R)
+                .map(|r| {
+                    (0..n)
+                        .map(|i| ((i * 7 + r * 3) as f64 * 0.61).cos())
+                        .collect()
+                })
+                .collect();
+            let p0: Vec<f64> = (0..n * n).map(|e| (e as f64 * 0.37).sin()).collect();
+            let mut got = p0.clone();
+            super::downdate_upper::<R>(&mut got, n, std::array::from_fn(|r| &v[r][..]));
+            for j in 0..n {
+                for i in 0..n {
+                    let e = i + j * n;
+                    let want = if i <= j {
+                        let mut s = v[0][i] * v[0][j];
+                        for q in 1..R {
+                            s += v[q][i] * v[q][j];
+                        }
+                        p0[e] - s
+                    } else {
+                        p0[e]
+                    };
+                    assert_eq!(got[e].to_bits(), want.to_bits(), "R {R} n {n} ({i}, {j})");
+                }
+            }
+        }
+        let mut sizes = 0;
+        for n in [0usize, 1, 2, 3, 4, 5, 6, 7, 8, 9, 13, 28] {
+            check::<1>(n);
+            check::<2>(n);
+            check::<3>(n);
+            check::<4>(n);
+            sizes += 1;
+        }
+        assert_eq!(sizes, 12);
+    }
+
     /// The two-column mirror against the element-by-element one, on odd and even sizes.
     #[test]
     fn mirror_upper_copies_every_entry_above_the_diagonal() {
