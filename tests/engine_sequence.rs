@@ -346,9 +346,13 @@ fn a_new_contact_at_an_old_vertex_does_not_reduce_old_geometry() {
 /// window of e-f cannot tell an edge "along `ex`" (false here) from the true models,
 /// and the NMSKF, linearised at that reduction's estimate, turns inconsistent a few
 /// dozen samples later; a third contact then explained the misfit. Judged also at the
-/// unreduced model's linearisation (`EngineConfig::false_alarm_unreduced`), seeds 0–7
-/// have spurious CF changes on at most 3 runs and miss at most 8 of the 40 true
-/// transitions (measured: 3 and 6); without it, 6 runs and 15.
+/// unreduced model's linearisation (`EngineConfig::false_alarm_unreduced`), seeds 0–23
+/// have spurious CF changes on at most 6 runs and miss at most 14 of the 120 true
+/// transitions; without it, more of both. Measured: 3 runs and 8 missed, all on seeds
+/// 0–7; with session 21's round-robin order in the Jacobi SVD of the wrench base, which
+/// moves the results at rounding level only, 4 and 9; without the judgement 9 and
+/// 23–24. (Over seeds 0–7 alone, with the bounds 3 and 8, the test had no margin, and
+/// that rounding change failed it.)
 #[test]
 fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
@@ -360,7 +364,7 @@ fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
     };
     let tally = |cfg: &EngineConfig| {
         let (mut spurious_runs, mut missed, mut total) = (0, 0, 0);
-        for seed in 0..8 {
+        for seed in 0..24 {
             let sim = simulate(&scenario("cube_rotated_grasp").unwrap(), seed).unwrap();
             let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
             let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
@@ -372,9 +376,9 @@ fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
     };
     let (s_on, m_on, total) = tally(&on);
     let (s_off, m_off, _) = tally(&off);
-    assert_eq!(total, 40);
+    assert_eq!(total, 120);
     assert!(
-        s_on <= 3 && m_on <= 8,
+        s_on <= 6 && m_on <= 14,
         "judged unreduced too: {s_on} runs, {m_on} missed"
     );
     assert!(
