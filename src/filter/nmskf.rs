@@ -3090,8 +3090,6 @@ mod tests {
         }
     }
 
-    /// The inverse Mills ratio against `ϕ(z) / Φ(z)` from statrs' normal distribution,
-    /// its value at 0 (`2 ϕ(0) = √(2/π)`) and its limit `−z` (`z → −∞`).
     /// `P hᵀ` by blocks of eight and four entries against the column-by-column sums, bit
     /// for bit, for 1 to 3 rows with zeros and a restricted span, at sizes around the
     /// block widths.
@@ -3230,6 +3228,8 @@ mod tests {
         assert_eq!(sizes, 10);
     }
 
+    /// The inverse Mills ratio against `ϕ(z) / Φ(z)` from statrs' normal distribution,
+    /// its value at 0 (`2 ϕ(0) = √(2/π)`) and its limit `−z` (`z → −∞`).
     #[test]
     fn inverse_mills_ratio() {
         use statrs::distribution::{Continuous, ContinuousCDF, Normal};
