@@ -171,7 +171,8 @@ pub struct NmskfConfig {
     pub friction_load_cap: bool,
     /// Accumulate the information of the pose equations alone
     /// ([`LiftedPosterior::pose_information`]); `k(k + 1)/2` blocks of the lift per
-    /// sample for `k` ECs, so off unless a user of the posterior needs it.
+    /// sample for `k` ECs (each symmetric, and stored as its upper triangle, where the
+    /// ECs are all of one kind), so off unless a user of the posterior needs it.
     pub track_pose_information: bool,
 }
 
@@ -360,6 +361,136 @@ fn zero_padded(m: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
     out
 }
 
+/// The accumulated information of the pose equations (or of the pose noise in them),
+/// `Σ_t Σ_{a ≤ b} w_ab(t) M_ab(t)` over the blocks `a ≤ b` of the lift, with
+/// `w_ab = R⁻¹_ab` of the sample's pose rows and `M_ab` a product of the rows (of
+/// their derivatives) of blocks `a` and `b`: the blocks on and above the block
+/// diagonal of an `n × n` matrix (the ones below are their transposes, filled in where
+/// it is read, [`Nmskf::pose_information`]).
+#[derive(Clone, Debug)]
+enum PoseAcc {
+    /// The blocks on and above the block diagonal of the `n × n` matrix (column-major),
+    /// the ones below zero.
+    Dense(DMatrix<f64>),
+    /// All `k` blocks of one kind, with lifts of `nl`. A kind's pose row depends on the
+    /// pose only, so every `M_ab(t)` is the same symmetric `M(t)`, and so is every
+    /// block: stored as the upper triangles, entry-major: entry `e(i, j) = j(j + 1)/2 +
+    /// i` (`i ≤ j`) of block `p(a, b) = b(b + 1)/2 + a` at `e · k(k + 1)/2 + p`, so that
+    /// a sample adds `M_ij w` to one contiguous run of `k(k + 1)/2` values per entry
+    /// (91 runs for v-f) instead of scattering `k(k + 1)/2` blocks of 13 × 13 over the
+    /// `n × n` matrix. The blocks' lower triangles are the upper ones, to the bit.
+    SameKind { k: usize, nl: usize, acc: Vec<f64> },
+}
+
+impl PoseAcc {
+    /// Zero, for the blocks `blocks` (the compact form when they are all of one kind).
+    fn zero(blocks: &[Block]) -> PoseAcc {
+        let n: usize = blocks.iter().map(|b| b.kind.model().n_lift()).sum();
+        match PoseAcc::one_kind(blocks) {
+            Some(nl) => {
+                let k = blocks.len();
+                PoseAcc::SameKind {
+                    k,
+                    nl,
+                    acc: vec![0.0; nl * (nl + 1) / 2 * (k * (k + 1) / 2)],
+                }
+            }
+            None => PoseAcc::Dense(DMatrix::zeros(n, n)),
+        }
+    }
+
+    /// The lift size of the blocks' one kind, if they are all of one kind.
+    fn one_kind(blocks: &[Block]) -> Option<usize> {
+        let first = blocks.first()?.kind;
+        blocks
+            .iter()
+            .all(|b| b.kind == first)
+            .then(|| first.model().n_lift())
+    }
+
+    /// The blocks on and above the block diagonal as an `n × n` matrix (`blocks` the
+    /// ones it was accumulated for).
+    fn to_dense(&self, blocks: &[Block]) -> DMatrix<f64> {
+        match self {
+            PoseAcc::Dense(m) => m.clone(),
+            PoseAcc::SameKind { k, nl, acc } => {
+                let (k, nl) = (*k, *nl);
+                let np = k * (k + 1) / 2;
+                let mut m = DMatrix::zeros(k * nl, k * nl);
+                for (bi, bb) in blocks.iter().enumerate().take(k) {
+                    for (ai, ba) in blocks.iter().enumerate().take(bi + 1) {
+                        let p = bi * (bi + 1) / 2 + ai;
+                        for j in 0..nl {
+                            for i in 0..=j {
+                                let v = acc[(j * (j + 1) / 2 + i) * np + p];
+                                m[(ba.offset + i, bb.offset + j)] = v;
+                                m[(ba.offset + j, bb.offset + i)] = v;
+                            }
+                        }
+                    }
+                }
+                m
+            }
+        }
+    }
+
+    /// From the blocks on and above the block diagonal of `m` (for `blocks`): the
+    /// compact form where they are all of one kind (the blocks' upper triangles).
+    fn from_dense(m: DMatrix<f64>, blocks: &[Block]) -> PoseAcc {
+        match PoseAcc::one_kind(blocks) {
+            Some(nl) => {
+                let k = blocks.len();
+                let np = k * (k + 1) / 2;
+                let mut acc = vec![0.0; nl * (nl + 1) / 2 * np];
+                for (bi, bb) in blocks.iter().enumerate() {
+                    for (ai, ba) in blocks.iter().enumerate().take(bi + 1) {
+                        let p = bi * (bi + 1) / 2 + ai;
+                        for j in 0..nl {
+                            for i in 0..=j {
+                                acc[(j * (j + 1) / 2 + i) * np + p] =
+                                    m[(ba.offset + i, bb.offset + j)];
+                            }
+                        }
+                    }
+                }
+                PoseAcc::SameKind { k, nl, acc }
+            }
+            None => PoseAcc::Dense(m),
+        }
+    }
+
+    /// The upper-pair weights `w_ab = (R⁻¹_ab + R⁻¹_ba)/2`, `a ≤ b`, in the order
+    /// `p(a, b)`.
+    fn pair_weights(ri: &DMatrix<f64>, out: &mut Vec<f64>) {
+        let k = ri.nrows();
+        out.clear();
+        for b in 0..k {
+            for a in 0..=b {
+                out.push(0.5 * (ri[(a, b)] + ri[(b, a)]));
+            }
+        }
+    }
+
+    /// Adds `Σ_{a ≤ b} w_ab M_ab` for a symmetric `M_ab = M` (column-major `nl × nl`,
+    /// `m(i, j)` its entry `i ≤ j`) to the compact form; `wu` from
+    /// [`PoseAcc::pair_weights`].
+    fn add_same_kind(acc: &mut [f64], nl: usize, wu: &[f64], m: impl Fn(usize, usize) -> f64) {
+        let np = wu.len();
+        let mut runs = acc.chunks_exact_mut(np);
+        for j in 0..nl {
+            for i in 0..=j {
+                let mij = m(i, j);
+                let Some(run) = runs.next() else {
+                    return;
+                };
+                for (d, w) in run.iter_mut().zip(wu) {
+                    *d += mij * w;
+                }
+            }
+        }
+    }
+}
+
 /// Add one sample's `E[δHᵀ R⁻¹ δH]` to the blocks on and above the diagonal of
 /// `acc` (see [`LiftedPosterior::pose_noise_information`]; the lower blocks are
 /// their transposes, filled in by [`Nmskf::pose_noise_information`]). With `δz = L ξ`
@@ -368,7 +499,7 @@ fn zero_padded(m: &DMatrix<f64>, n: usize) -> DMatrix<f64> {
 /// ([`ContactModel::pose_row_dz`](crate::model::ContactModel::pose_row_dz), which
 /// depends on the pose and the kind only), block `(a, b)` gains `R⁻¹_ab Σ_j d_j(κ_a) d_j(κ_b)ᵀ`.
 fn accumulate_pose_noise_information(
-    acc: &mut DMatrix<f64>,
+    acc: &mut PoseAcc,
     blocks: &[Block],
     pose: &Pose,
     sigma_pose: &Matrix6<f64>,
@@ -409,8 +540,22 @@ fn accumulate_pose_noise_information(
     sc.outer.resize_with(nk * nk, Vec::new);
     sc.done.clear();
     sc.done.resize(nk * nk, false);
-    let n = acc.nrows();
-    let am = acc.as_mut_slice();
+    let am = match acc {
+        PoseAcc::Dense(m) => m,
+        PoseAcc::SameKind { nl, acc, .. } => {
+            // One kind: the one product `Σ_j d_j d_jᵀ`, added with every pair's weight.
+            let nl = *nl;
+            let (d, m) = (&sc.ds[0], &mut sc.outer[0]);
+            m.clear();
+            m.resize(nl * nl, 0.0);
+            outer_sum(d, d, m);
+            PoseAcc::pair_weights(ri, &mut sc.wu);
+            PoseAcc::add_same_kind(acc, nl, &sc.wu, |i, j| m[j * nl + i]);
+            return;
+        }
+    };
+    let n = am.nrows();
+    let am = am.as_mut_slice();
     for (ai, ba) in blocks.iter().enumerate() {
         let ka = sc.kinds.iter().position(|x| *x == ba.kind).unwrap_or(0);
         for (bi, bb) in blocks.iter().enumerate().skip(ai) {
@@ -426,19 +571,7 @@ fn accumulate_pose_noise_information(
                 let m = &mut sc.outer[slot];
                 m.clear();
                 m.resize(na * nb, 0.0);
-                // Column by column, the six terms in order (a zero term, which leaves the
-                // sum as it is, skipped).
-                for (c, mc) in m.chunks_exact_mut(na).enumerate() {
-                    for (j, daj) in da.chunks_exact(na).enumerate() {
-                        let x = db[c + nb * j];
-                        if x == 0.0 {
-                            continue;
-                        }
-                        for (e, d) in mc.iter_mut().zip(daj) {
-                            *e += d * x;
-                        }
-                    }
-                }
+                outer_sum(da, db, m);
                 sc.done[slot] = true;
             }
             for (c, mc) in sc.outer[slot].chunks_exact(na).enumerate() {
@@ -446,6 +579,24 @@ fn accumulate_pose_noise_information(
                 for (e, v) in col.iter_mut().zip(mc) {
                     *e += w * v;
                 }
+            }
+        }
+    }
+}
+
+/// `m += Σ_j d_a,j d_b,jᵀ` (`m` column-major `n_a × n_b`) for the six columns `d_·,j`
+/// of `da`, `db` (column-major `n × 6`): column by column, the six terms in order (a
+/// zero term, which leaves the sum as it is, skipped).
+fn outer_sum(da: &[f64], db: &[f64], m: &mut [f64]) {
+    let (na, nb) = (da.len() / 6, db.len() / 6);
+    for (c, mc) in m.chunks_exact_mut(na).enumerate() {
+        for (j, daj) in da.chunks_exact(na).enumerate() {
+            let x = db[c + nb * j];
+            if x == 0.0 {
+                continue;
+            }
+            for (e, d) in mc.iter_mut().zip(daj) {
+                *e += d * x;
             }
         }
     }
@@ -460,6 +611,8 @@ struct PoseNoiseScratch {
     ds: Vec<Vec<f64>>,
     outer: Vec<Vec<f64>>,
     done: Vec<bool>,
+    /// The pairs' weights of the compact form ([`PoseAcc::pair_weights`]).
+    wu: Vec<f64>,
 }
 
 /// The NMSKF of one contact formation.
@@ -478,12 +631,12 @@ pub struct Nmskf {
     /// The information of the pose equations alone, `Σ Hᵀ R⁻¹ H` and `Σ Hᵀ R⁻¹ y`
     /// (exactly linear in the lift): the part of the data information that does not
     /// depend on the wrench model.
-    pose_info: DMatrix<f64>,
+    pose_info: PoseAcc,
     pose_eta: DVector<f64>,
     /// The part of `pose_info` that the pose noise alone would put there,
     /// `Σ E[δHᵀ R⁻¹ δH]` over the noise of the measured pose in the rows `H`
     /// (errors in the variables: see [`LiftedPosterior::pose_noise_information`]).
-    pose_noise_info: DMatrix<f64>,
+    pose_noise_info: PoseAcc,
     log_evidence: f64,
     /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
     /// contact points for the friction model.
@@ -566,6 +719,11 @@ struct Scratch {
     pose_noise: PoseNoiseScratch,
     /// The stacked `R⁻¹_ab r_a` of the pose information's column pass.
     stacked: Vec<f64>,
+    /// The pose rows' noise: its Cholesky factor and inverse (see [`spd_inverse_into`]),
+    /// and the rows' values `y`.
+    chol_k: Vec<f64>,
+    ri: DMatrix<f64>,
+    y: Vec<f64>,
 }
 
 /// The tested equations of one update (pose rows and the wrench rows outside the span).
@@ -677,9 +835,9 @@ impl Nmskf {
             prior_mu: DVector::zeros(0),
             prior_p: DMatrix::zeros(0, 0),
             ties: Vec::new(),
-            pose_info: DMatrix::zeros(0, 0),
+            pose_info: PoseAcc::zero(&[]),
             pose_eta: DVector::zeros(0),
-            pose_noise_info: DMatrix::zeros(0, 0),
+            pose_noise_info: PoseAcc::zero(&[]),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
             mu_stats: (0.0, 0.0, 0),
@@ -710,18 +868,17 @@ impl Nmskf {
 
     /// The pose equations' information `Σ Hᵀ R⁻¹ H`.
     fn pose_information(&self) -> DMatrix<f64> {
-        self.symmetric_from_upper_blocks(&self.pose_info)
+        self.symmetric_from_upper_blocks(self.pose_info.to_dense(&self.blocks))
     }
 
     /// The pose noise's information `Σ E[δHᵀ R⁻¹ δH]`.
     fn pose_noise_information(&self) -> DMatrix<f64> {
-        self.symmetric_from_upper_blocks(&self.pose_noise_info)
+        self.symmetric_from_upper_blocks(self.pose_noise_info.to_dense(&self.blocks))
     }
 
     /// A block-symmetric matrix over the ECs' lifts from its accumulated blocks on and
     /// above the block diagonal (their transposes below it).
-    fn symmetric_from_upper_blocks(&self, upper_blocks: &DMatrix<f64>) -> DMatrix<f64> {
-        let mut m = upper_blocks.clone();
+    fn symmetric_from_upper_blocks(&self, mut m: DMatrix<f64>) -> DMatrix<f64> {
         for (ai, ba) in self.blocks.iter().enumerate() {
             let nla = ba.kind.model().n_lift();
             for bb in &self.blocks[ai + 1..] {
@@ -803,8 +960,8 @@ impl Nmskf {
         pp.view_mut((off, off), (nl, nl)).copy_from(&p_b);
         self.prior_mu = pm;
         self.prior_p = pp;
-        self.pose_info = zero_padded(&self.pose_info, n);
-        self.pose_noise_info = zero_padded(&self.pose_noise_info, n);
+        let padded_info = zero_padded(&self.pose_info.to_dense(&self.blocks), n);
+        let padded_noise = zero_padded(&self.pose_noise_info.to_dense(&self.blocks), n);
         let mut pe = DVector::zeros(n);
         pe.rows_mut(0, off).copy_from(&self.pose_eta);
         self.pose_eta = pe;
@@ -817,6 +974,8 @@ impl Nmskf {
             prior_mu: mu_b,
             prior_p: p_b,
         });
+        self.pose_info = PoseAcc::from_dense(padded_info, &self.blocks);
+        self.pose_noise_info = PoseAcc::from_dense(padded_noise, &self.blocks);
         Ok(())
     }
 
@@ -826,6 +985,10 @@ impl Nmskf {
             return;
         }
         self.prior_inverses = PriorInverses::default();
+        let (info, noise) = (
+            self.pose_info.to_dense(&self.blocks),
+            self.pose_noise_info.to_dense(&self.blocks),
+        );
         let b = self.blocks.remove(i);
         let nl = b.kind.model().n_lift();
         self.mu = self.mu.clone().remove_rows(b.offset, nl);
@@ -837,9 +1000,7 @@ impl Nmskf {
         self.p = without(&self.p);
         self.prior_mu = self.prior_mu.clone().remove_rows(b.offset, nl);
         self.prior_p = without(&self.prior_p);
-        self.pose_info = without(&self.pose_info);
         self.pose_eta = self.pose_eta.clone().remove_rows(b.offset, nl);
-        self.pose_noise_info = without(&self.pose_noise_info);
         self.ties.retain(|&(a, b)| a != i && b != i);
         for t in self.ties.iter_mut() {
             t.0 -= usize::from(t.0 > i);
@@ -848,6 +1009,9 @@ impl Nmskf {
         for bj in self.blocks.iter_mut().skip(i) {
             bj.offset -= nl;
         }
+        // The blocks on and above the diagonal stay so without block i.
+        self.pose_info = PoseAcc::from_dense(without(&info), &self.blocks);
+        self.pose_noise_info = PoseAcc::from_dense(without(&noise), &self.blocks);
     }
 
     /// Tie the faces of two v-f ECs `i` and `j` (two vertices on one environment face,
@@ -1633,10 +1797,12 @@ impl Nmskf {
         if k > 0 && cfg.track_pose_information {
             // Their noise `A Σ_pose Aᵀ` (loaded as in S) is the leading k × k block of S
             // so far: the wrench and friction terms enter the dense rows only.
-            let rk = DMatrix::from_fn(k, k, |a, b| sc.s[a + b * m]);
-            if let Some(ri) = rk.cholesky().map(|c| c.inverse()) {
+            if spd_inverse_into(&sc.s, m, k, &mut sc.chol_k, &mut sc.ri) {
+                let ri = &sc.ri;
                 // y_b = −c_b = row_b · µ_b − e0_b.
-                let mut y = vec![0.0; k];
+                let y = &mut sc.y;
+                y.clear();
+                y.resize(k, 0.0);
                 for (bi, bb) in blocks.iter().enumerate() {
                     let nl = bb.kind.model().n_lift();
                     let row = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nl];
@@ -1647,9 +1813,23 @@ impl Nmskf {
                 // their transposes, filled in by `pose_information`): for each column
                 // of block b, one pass down the rows of all the blocks a ≤ b at once,
                 // `+= u r_b,col` with `u` the stacked `R⁻¹_ab r_a`.
-                let pm = pose_info.as_mut_slice();
+                // All blocks of one kind: the one row `r`, `M = r rᵀ` with every pair's
+                // weight into the compact form.
+                let mut pm = match pose_info {
+                    PoseAcc::Dense(m) => Some(m.as_mut_slice()),
+                    PoseAcc::SameKind { nl, acc, .. } => {
+                        let r = &sc.h[..*nl];
+                        let wu = &mut sc.pose_noise.wu;
+                        PoseAcc::pair_weights(ri, wu);
+                        PoseAcc::add_same_kind(acc, *nl, wu, |i, j| r[i] * r[j]);
+                        None
+                    }
+                };
                 let u = &mut sc.stacked;
                 for (bi, bb) in blocks.iter().enumerate() {
+                    let Some(pm) = pm.as_deref_mut() else {
+                        break;
+                    };
                     let nlb = bb.kind.model().n_lift();
                     let rb = &sc.h[bi * n + bb.offset..bi * n + bb.offset + nlb];
                     let upper = &blocks[..=bi];
@@ -1691,7 +1871,7 @@ impl Nmskf {
                     blocks,
                     &sample.pose,
                     &cfg.noise.pose,
-                    &ri,
+                    ri,
                     &mut sc.pose_noise,
                 );
             }
@@ -2793,6 +2973,56 @@ fn p_times_rows<const R: usize>(
     }
 }
 
+/// The inverse of the leading `k × k` block of the symmetric positive definite `s`
+/// (column-major `m × m`, its lower triangle read) into `out`, by the Cholesky factor
+/// `L` (in `chol`) and `L⁻¹`, computed in place over it: `out = L⁻ᵀ L⁻¹`, symmetric
+/// to the bit. No allocation once `chol` and `out` have their size. `false` (and
+/// `out` unspecified) if the block is not positive definite.
+fn spd_inverse_into(
+    s: &[f64],
+    m: usize,
+    k: usize,
+    chol: &mut Vec<f64>,
+    out: &mut DMatrix<f64>,
+) -> bool {
+    chol.clear();
+    for b in 0..k {
+        chol.extend_from_slice(&s[b * m..b * m + k]);
+    }
+    if !cholesky_in_place(chol, k) {
+        return false;
+    }
+    // `X = L⁻¹` column by column (forward substitution of the unit vectors), each
+    // column over `L`'s: `X_ij = −(L_ij X_jj + Σ_{j<q<i} L_iq X_qj) / L_ii`, with the
+    // columns `q > j` of `L` not yet overwritten and `X_qj`, `q < i`, already there.
+    for j in 0..k {
+        let d = 1.0 / chol[j + j * k];
+        for i in j + 1..k {
+            let mut v = chol[i + j * k] * d;
+            for q in j + 1..i {
+                v += chol[i + q * k] * chol[q + j * k];
+            }
+            chol[i + j * k] = -v / chol[i + i * k];
+        }
+        chol[j + j * k] = d;
+    }
+    if out.shape() != (k, k) {
+        *out = DMatrix::zeros(k, k);
+    }
+    for b in 0..k {
+        for a in b..k {
+            // (Xᵀ X)_ab = Σ_{q ≥ a} X_qa X_qb (a ≥ b).
+            let mut v = 0.0;
+            for q in a..k {
+                v += chol[q + a * k] * chol[q + b * k];
+            }
+            out[(a, b)] = v;
+            out[(b, a)] = v;
+        }
+    }
+    out.iter().all(|v| v.is_finite())
+}
+
 /// In-place Cholesky factorisation of a column-major `m × m` matrix: the lower
 /// triangle is overwritten with `L` (`A = L Lᵀ`). False if `A` is not positive definite.
 fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
@@ -2820,6 +3050,7 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
 #[cfg(test)]
 mod tests {
     use super::{inverse_mills, sign_moment_match, SignScratch, Svd6};
+    use crate::model::EcKind;
     use nalgebra::{DMatrix, Matrix6, Vector6};
     use rand::{Rng, SeedableRng};
 
@@ -2894,6 +3125,170 @@ mod tests {
             }
         }
         assert_eq!(checked, 240);
+    }
+
+    /// `k` v-f ECs (vertices in the plane `z = 0.3` of the gripper) on the floor while
+    /// the object slides and turns on it, and a filter with the pose information on.
+    fn floor_filter(k: usize) -> (super::Nmskf, Vec<crate::geometry::Sample>) {
+        use crate::geometry::{exp_so3, Pose, Sample};
+        use nalgebra::{DVector, Vector3};
+        let sample = |i: usize| {
+            let s = i as f64 * 0.05;
+            let n = Vector3::new(0.0, 0.0, 1.0);
+            let r0 = exp_so3(&Vector3::new(std::f64::consts::PI, 0.0, 0.0));
+            let r = exp_so3(&(n * (0.5 * s.sin()))) * r0;
+            let mut w = Vector6::zeros();
+            for j in 0..k {
+                let a = j as f64 * 2.4;
+                let p = Vector3::new(0.15 * a.cos(), 0.15 * a.sin(), 0.3);
+                let u = r.transpose() * n;
+                let m = p.cross(&u);
+                w +=
+                    Vector6::new(u[0], u[1], u[2], m[0], m[1], m[2]) * (20.0 + 5.0 * (s + a).sin());
+            }
+            Sample {
+                t: s,
+                pose: Pose {
+                    r,
+                    t: Vector3::new(0.1 * s.cos(), 0.05 * (1.3 * s).sin(), 0.3),
+                },
+                wrench: w,
+            }
+        };
+        let noise = crate::filter::NoiseModel::paper_sensor().inflated(5.0, 50.0);
+        let mut cfg = super::NmskfConfig::new(noise);
+        cfg.friction = 0.2;
+        cfg.track_pose_information = true;
+        let mut f = super::Nmskf::new(cfg).unwrap();
+        let prior = crate::filter::PriorConfig::default();
+        for j in 0..k {
+            let a = j as f64 * 2.4;
+            let x0 = DVector::from_vec(vec![
+                0.15 * a.cos() + 0.02,
+                0.15 * a.sin() - 0.01,
+                0.25,
+                0.05,
+                -0.03,
+                1.0,
+                0.05,
+            ]);
+            let pc = super::default_prior_cov(EcKind::VertexFace, &prior);
+            f.add_contact(EcKind::VertexFace, &x0, &pc).unwrap();
+        }
+        (f, (0..120).map(sample).collect())
+    }
+
+    /// The compact accumulation of the pose information (all ECs of one kind) against
+    /// the dense one on the same updates (the filter's accumulators turned dense
+    /// first): the same matrices to rounding, for 1 to 5 ECs; and both forms survive
+    /// adding and removing a contact of another kind (the f-v block turns the form
+    /// dense and its removal back), keeping what was accumulated.
+    #[test]
+    fn the_compact_pose_information_equals_the_dense_one() {
+        use super::PoseAcc;
+        let mut checked = 0;
+        for k in 1..=5 {
+            let (mut compact, samples) = floor_filter(k);
+            let mut dense = compact.clone();
+            dense.pose_info = PoseAcc::Dense(dense.pose_info.to_dense(&dense.blocks));
+            dense.pose_noise_info = PoseAcc::Dense(dense.pose_noise_info.to_dense(&dense.blocks));
+            assert!(matches!(compact.pose_info, PoseAcc::SameKind { .. }));
+            for smp in &samples {
+                compact.update(smp).unwrap();
+                dense.update(smp).unwrap();
+            }
+            assert!(matches!(dense.pose_info, PoseAcc::Dense(_)));
+            let rel = |x: &DMatrix<f64>, y: &DMatrix<f64>| (x - y).amax() / y.amax();
+            let (a, b) = (compact.pose_information(), dense.pose_information());
+            assert!(
+                b.amax() > 0.0 && rel(&a, &b) < 1e-12,
+                "k {k}: {}",
+                rel(&a, &b)
+            );
+            let (a, b) = (
+                compact.pose_noise_information(),
+                dense.pose_noise_information(),
+            );
+            assert!(
+                b.amax() > 0.0 && rel(&a, &b) < 1e-12,
+                "k {k}: noise {}",
+                rel(&a, &b)
+            );
+            // Another kind in, then out again.
+            let (info, noise) = (compact.pose_information(), compact.pose_noise_information());
+            let n = info.nrows();
+            let fv = nalgebra::DVector::from_vec(vec![0.0, 0.0, 1.0, 0.3, 0.1, 0.1, 0.0]);
+            let pc = super::default_prior_cov(EcKind::FaceVertex, &Default::default());
+            compact.add_contact(EcKind::FaceVertex, &fv, &pc).unwrap();
+            assert!(matches!(compact.pose_info, PoseAcc::Dense(_)));
+            let grown = compact.pose_information();
+            assert_eq!(grown.view((0, 0), (n, n)), info.view((0, 0), (n, n)));
+            assert_eq!(grown.columns(n, grown.ncols() - n).amax(), 0.0);
+            compact.remove_contact(k);
+            assert!(matches!(compact.pose_info, PoseAcc::SameKind { .. }));
+            assert_eq!(compact.pose_information(), info);
+            assert_eq!(compact.pose_noise_information(), noise);
+            checked += 1;
+        }
+        assert_eq!(checked, 5);
+    }
+
+    /// The in-place inverse of the leading block of an SPD matrix against nalgebra's
+    /// Cholesky inverse and against `A A⁻¹ = I`, for blocks of 1 to 10 inside larger
+    /// matrices, well and badly conditioned; an indefinite block is refused.
+    #[test]
+    fn spd_inverse_of_the_leading_block_is_the_inverse() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut chol, mut out) = (Vec::new(), DMatrix::zeros(0, 0));
+        let mut checked = 0;
+        for k in 1..=10 {
+            for trial in 0..8 {
+                let m = k + trial % 3;
+                let b = DMatrix::from_fn(m, m, |_, _| rng.random_range(-1.0..1.0));
+                let mut a = &b * b.transpose() + DMatrix::identity(m, m) * 1e-3;
+                if trial % 4 == 3 {
+                    // Badly scaled: variances from 1e-8 to 1e4.
+                    let d = DMatrix::from_fn(m, m, |i, j| {
+                        if i == j {
+                            10f64.powf(-4.0 + 8.0 * i as f64 / m as f64)
+                        } else {
+                            0.0
+                        }
+                    });
+                    a = &d * a * &d;
+                }
+                assert!(super::spd_inverse_into(
+                    a.as_slice(),
+                    m,
+                    k,
+                    &mut chol,
+                    &mut out
+                ));
+                let lead = a.view((0, 0), (k, k)).into_owned();
+                let want = lead.clone().cholesky().unwrap().inverse();
+                let scale = want.abs().max();
+                assert!(
+                    (&out - &want).abs().max() <= 1e-9 * scale,
+                    "k {k} trial {trial}"
+                );
+                assert_eq!(out, out.transpose());
+                if trial % 4 != 3 {
+                    let id = &lead * &out;
+                    assert!((id - DMatrix::identity(k, k)).abs().max() < 1e-8, "k {k}");
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 80);
+        let mut bad = DMatrix::identity(3, 3);
+        bad[(1, 1)] = -1.0;
+        assert!(!super::spd_inverse_into(
+            bad.as_slice(),
+            3,
+            3,
+            &mut chol,
+            &mut out
+        ));
     }
 
     /// `N(x; µ, P)` up to its constant, for a 2 × 2 `P`.
