@@ -383,22 +383,6 @@ enum PoseAcc {
 }
 
 impl PoseAcc {
-    /// Zero, for the blocks `blocks` (the compact form when they are all of one kind).
-    fn zero(blocks: &[Block]) -> PoseAcc {
-        let n: usize = blocks.iter().map(|b| b.kind.model().n_lift()).sum();
-        match PoseAcc::one_kind(blocks) {
-            Some(nl) => {
-                let k = blocks.len();
-                PoseAcc::SameKind {
-                    k,
-                    nl,
-                    acc: vec![0.0; nl * (nl + 1) / 2 * (k * (k + 1) / 2)],
-                }
-            }
-            None => PoseAcc::Dense(DMatrix::zeros(n, n)),
-        }
-    }
-
     /// The lift size of the blocks' one kind, if they are all of one kind.
     fn one_kind(blocks: &[Block]) -> Option<usize> {
         let first = blocks.first()?.kind;
@@ -408,26 +392,30 @@ impl PoseAcc {
             .then(|| first.model().n_lift())
     }
 
-    /// The blocks on and above the block diagonal as an `n × n` matrix (`blocks` the
-    /// ones it was accumulated for).
-    fn to_dense(&self, blocks: &[Block]) -> DMatrix<f64> {
+    /// The compact form's layout over `k` blocks of lift `nl` (block `a` at offset
+    /// `a · nl`, as the blocks of one kind lie): for every entry `i ≤ j` of every block
+    /// `a ≤ b`, `(index in the compact form, a · nl, b · nl, i, j)`.
+    fn layout(k: usize, nl: usize) -> impl Iterator<Item = (usize, usize, usize, usize, usize)> {
+        let np = k * (k + 1) / 2;
+        (0..k).flat_map(move |b| {
+            (0..=b).flat_map(move |a| {
+                let p = b * (b + 1) / 2 + a;
+                (0..nl).flat_map(move |j| {
+                    (0..=j).map(move |i| ((j * (j + 1) / 2 + i) * np + p, a * nl, b * nl, i, j))
+                })
+            })
+        })
+    }
+
+    /// The blocks on and above the block diagonal as an `n × n` matrix.
+    fn to_dense(&self) -> DMatrix<f64> {
         match self {
             PoseAcc::Dense(m) => m.clone(),
             PoseAcc::SameKind { k, nl, acc } => {
-                let (k, nl) = (*k, *nl);
-                let np = k * (k + 1) / 2;
                 let mut m = DMatrix::zeros(k * nl, k * nl);
-                for (bi, bb) in blocks.iter().enumerate().take(k) {
-                    for (ai, ba) in blocks.iter().enumerate().take(bi + 1) {
-                        let p = bi * (bi + 1) / 2 + ai;
-                        for j in 0..nl {
-                            for i in 0..=j {
-                                let v = acc[(j * (j + 1) / 2 + i) * np + p];
-                                m[(ba.offset + i, bb.offset + j)] = v;
-                                m[(ba.offset + j, bb.offset + i)] = v;
-                            }
-                        }
-                    }
+                for (e, oa, ob, i, j) in PoseAcc::layout(*k, *nl) {
+                    m[(oa + i, ob + j)] = acc[e];
+                    m[(oa + j, ob + i)] = acc[e];
                 }
                 m
             }
@@ -440,18 +428,9 @@ impl PoseAcc {
         match PoseAcc::one_kind(blocks) {
             Some(nl) => {
                 let k = blocks.len();
-                let np = k * (k + 1) / 2;
-                let mut acc = vec![0.0; nl * (nl + 1) / 2 * np];
-                for (bi, bb) in blocks.iter().enumerate() {
-                    for (ai, ba) in blocks.iter().enumerate().take(bi + 1) {
-                        let p = bi * (bi + 1) / 2 + ai;
-                        for j in 0..nl {
-                            for i in 0..=j {
-                                acc[(j * (j + 1) / 2 + i) * np + p] =
-                                    m[(ba.offset + i, bb.offset + j)];
-                            }
-                        }
-                    }
+                let mut acc = vec![0.0; nl * (nl + 1) / 2 * (k * (k + 1) / 2)];
+                for (e, oa, ob, i, j) in PoseAcc::layout(k, nl) {
+                    acc[e] = m[(oa + i, ob + j)];
                 }
                 PoseAcc::SameKind { k, nl, acc }
             }
@@ -835,9 +814,9 @@ impl Nmskf {
             prior_mu: DVector::zeros(0),
             prior_p: DMatrix::zeros(0, 0),
             ties: Vec::new(),
-            pose_info: PoseAcc::zero(&[]),
+            pose_info: PoseAcc::Dense(DMatrix::zeros(0, 0)),
             pose_eta: DVector::zeros(0),
-            pose_noise_info: PoseAcc::zero(&[]),
+            pose_noise_info: PoseAcc::Dense(DMatrix::zeros(0, 0)),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
             mu_stats: (0.0, 0.0, 0),
@@ -868,12 +847,12 @@ impl Nmskf {
 
     /// The pose equations' information `Σ Hᵀ R⁻¹ H`.
     fn pose_information(&self) -> DMatrix<f64> {
-        self.symmetric_from_upper_blocks(self.pose_info.to_dense(&self.blocks))
+        self.symmetric_from_upper_blocks(self.pose_info.to_dense())
     }
 
     /// The pose noise's information `Σ E[δHᵀ R⁻¹ δH]`.
     fn pose_noise_information(&self) -> DMatrix<f64> {
-        self.symmetric_from_upper_blocks(self.pose_noise_info.to_dense(&self.blocks))
+        self.symmetric_from_upper_blocks(self.pose_noise_info.to_dense())
     }
 
     /// A block-symmetric matrix over the ECs' lifts from its accumulated blocks on and
@@ -960,8 +939,8 @@ impl Nmskf {
         pp.view_mut((off, off), (nl, nl)).copy_from(&p_b);
         self.prior_mu = pm;
         self.prior_p = pp;
-        let padded_info = zero_padded(&self.pose_info.to_dense(&self.blocks), n);
-        let padded_noise = zero_padded(&self.pose_noise_info.to_dense(&self.blocks), n);
+        let padded_info = zero_padded(&self.pose_info.to_dense(), n);
+        let padded_noise = zero_padded(&self.pose_noise_info.to_dense(), n);
         let mut pe = DVector::zeros(n);
         pe.rows_mut(0, off).copy_from(&self.pose_eta);
         self.pose_eta = pe;
@@ -985,10 +964,7 @@ impl Nmskf {
             return;
         }
         self.prior_inverses = PriorInverses::default();
-        let (info, noise) = (
-            self.pose_info.to_dense(&self.blocks),
-            self.pose_noise_info.to_dense(&self.blocks),
-        );
+        let (info, noise) = (self.pose_info.to_dense(), self.pose_noise_info.to_dense());
         let b = self.blocks.remove(i);
         let nl = b.kind.model().n_lift();
         self.mu = self.mu.clone().remove_rows(b.offset, nl);
@@ -3190,8 +3166,8 @@ mod tests {
         for k in 1..=5 {
             let (mut compact, samples) = floor_filter(k);
             let mut dense = compact.clone();
-            dense.pose_info = PoseAcc::Dense(dense.pose_info.to_dense(&dense.blocks));
-            dense.pose_noise_info = PoseAcc::Dense(dense.pose_noise_info.to_dense(&dense.blocks));
+            dense.pose_info = PoseAcc::Dense(dense.pose_info.to_dense());
+            dense.pose_noise_info = PoseAcc::Dense(dense.pose_noise_info.to_dense());
             assert!(matches!(compact.pose_info, PoseAcc::SameKind { .. }));
             for smp in &samples {
                 compact.update(smp).unwrap();
