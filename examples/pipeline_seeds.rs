@@ -4,7 +4,8 @@
 //! [`polyfeat::compare::transitions_seen`]), and the wall time of `engine::run`.
 //!
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
-//! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]`: SEEDS seeds from
+//! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
+//! [--decide-after-transient true|false]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! and the simulator's friction coefficient instead of the scenario's (the engine keeps
@@ -82,6 +83,10 @@ fn main() {
             "friction-load-cap" => {
                 cfg.friction_load_cap = value.parse().expect("--friction-load-cap true|false")
             }
+            "decide-after-transient" => {
+                cfg.decide_after_transient =
+                    value.parse().expect("--decide-after-transient true|false")
+            }
             "without-assumption" => {
                 lib.exclude_assumptions(std::slice::from_ref(value))
                     .expect("--without-assumption NAME: an assumption of the library");
@@ -89,7 +94,7 @@ fn main() {
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
-                 --friction-load-cap true|false)"
+                 --friction-load-cap true|false, --decide-after-transient true|false)"
             ),
         }
     }

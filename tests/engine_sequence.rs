@@ -386,3 +386,53 @@ fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
         "reduced only: {s_off} runs, {m_off} missed (unreduced too: {s_on}, {m_on})"
     );
 }
+
+/// `EngineConfig::decide_after_transient`: a contact gained while the object stands
+/// still pushes within the static friction of the others, so the SNIS sees the gain
+/// only once sliding begins; a decision after each transient puts it to the Bayes
+/// factor at once. On `tilted_box` seeds 100–111 (25 Hz, a setting none of the
+/// engine's was chosen on), the transitions not detected within 6 samples after
+/// their transient (a transition decision from `m` samples before the true one to 6
+/// after its transient, with the CF recognised): measured 9 of 48 without the
+/// decisions, 1 with them, and no spurious CF change either way.
+#[test]
+fn a_decision_after_each_transient_finds_gains_made_at_rest() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library");
+    let off = EngineConfig::from_library(&lib);
+    let on = EngineConfig {
+        decide_after_transient: true,
+        ..off
+    };
+    let tally = |cfg: &EngineConfig| {
+        let (mut late, mut spurious, mut total) = (0, 0, 0);
+        for seed in 100..112 {
+            let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            for &(t, hit) in &seen.transitions {
+                let settled = sim.truth.settled(t);
+                let decided = out.model.decisions.iter().any(|d| {
+                    d.what == "transition"
+                        && d.sample + cfg.snis_window >= t
+                        && d.sample <= settled + 6
+                });
+                late += usize::from(!(hit.is_some() && decided));
+                total += 1;
+            }
+            spurious += seen.spurious.len();
+        }
+        (late, spurious, total)
+    };
+    let (late_off, spurious_off, total) = tally(&off);
+    let (late_on, spurious_on, _) = tally(&on);
+    assert_eq!(total, 48);
+    assert!(
+        late_on <= 3 && late_off >= 6,
+        "late: {late_on} with the decisions, {late_off} without"
+    );
+    assert!(
+        spurious_on <= spurious_off + 1,
+        "spurious CF changes: {spurious_on} with, {spurious_off} without"
+    );
+}

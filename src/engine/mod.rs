@@ -23,7 +23,10 @@
 //!    5's switch): if they change and the window is consistent under them (or, where
 //!    nothing is, less inconsistent than the best candidate), the alarm was the
 //!    model's, a false alarm with a switch (a new contact first taken for an existing
-//!    vertex, at rest).
+//!    vertex, at rest). After each transient the gains are put to the same decision
+//!    even where the SNIS is quiet (`EngineConfig::decide_after_transient`: a contact
+//!    gained at rest is within the static friction of the others until sliding
+//!    begins); where the same CF wins there, nothing changes.
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -226,6 +229,31 @@ pub struct EngineConfig {
     /// spurious change (1), the wall's median error 13° (15°); `tilted_box` 2
     /// spurious changes (3); contact loss unchanged.
     pub false_alarm_unreduced: bool,
+    /// Put the gains to a decision at the first sample after each transient (eq. 24),
+    /// as if the SNIS had fired there: the same CF against the library's gains only,
+    /// judged on the decision window. A contact gained while the object stands still
+    /// pushes within the static friction the old contacts can give, so the SNIS (over
+    /// `m` samples) sees it only once sliding begins, often 12–30 samples later; the
+    /// longer window sees it at once. Where the same CF wins, the decision is as if it
+    /// had not been taken: the CF, the SNIS and the undo history as they were, the
+    /// window tracked in order (a loss at that transient then shows in the SNIS as
+    /// before; with the losses among its candidates a forced decision lost contacts
+    /// early, while the contact carried almost no force but still touched).
+    ///
+    /// Off by default. Measured in session 22 (`pipeline_seeds -- 40 FIRST
+    /// --decide-after-transient true`, FIRST = 0, 100, 200; 600 runs of the five
+    /// scenarios): transitions detected within 6 samples after their transient 2513 of
+    /// 2760 instead of 2324 (the cube 569 of 600 instead of 510, `tilted_box` 470 of
+    /// 480 instead of 411, the rotated grasp 531 instead of 479), clean runs 427
+    /// instead of 375; but 104 spurious CF changes instead of 94 (the rotated grasp on
+    /// seeds 100–139 27 instead of 11, the prism on 200–239 13 instead of 3, contact
+    /// loss there 10 instead of 4), 7 over the 5 seeds at ten times the paper's sensor
+    /// noise, where `tests/sensor_noise.rs` allows 6, and runs 25–55 % longer
+    /// (every transient inside a CF, at an onset or reversal of sliding friction,
+    /// costs a decision): the pipeline bench's run 0.45 s instead of 0.31 s (best of 3),
+    /// above its 0.43 s target.
+    /// `tests/engine_sequence.rs` shows the gains it finds on `tilted_box`.
+    pub decide_after_transient: bool,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
     /// a vertex and a face of its own) by less than this many nats, the NMSKF is
@@ -315,6 +343,7 @@ impl Default for EngineConfig {
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             false_alarm_unreduced: true,
+            decide_after_transient: false,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
             friction_lookahead: true,
@@ -1736,6 +1765,7 @@ fn p_value(stat: f64, dof: usize) -> f64 {
 /// the bit). A snapshot is taken at most every `m` updates, and before the first update
 /// after the CF changed otherwise (a re-linearisation, a re-selection), instead of a
 /// copy of the whole CF before every update.
+#[derive(Clone)]
 struct Undo {
     m: usize,
     /// Replay with the samples ahead ([`EngineConfig::friction_lookahead`]).
@@ -1898,6 +1928,11 @@ pub fn run(
     // The CF before each of the last m updates, to undo them.
     let mut undo = Undo::new(m, cfg.friction_lookahead);
     let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
+    let post_tr = cfg.decide_after_transient;
+    let mut after_transient = false;
+    // A decision forced after a transient: the CF, SNIS and undo history as they were,
+    // to go on from if it finds the same CF.
+    let mut forced: Option<(Cf, Snis, Undo)> = None;
     let mut since_eval = 0usize;
     // Tracking updates since the current contact set began.
     let mut age = 0usize;
@@ -1915,6 +1950,7 @@ pub fn run(
             transient_boundary: tv.boundary,
         };
         if tv.transient {
+            after_transient = true;
             labels.push(Label::Transient);
             trace.push(t_row(f64::NAN, None));
             decomposition.push(DecompositionRow::empty(s.t));
@@ -1930,8 +1966,58 @@ pub fn run(
             }
             let (det, snap, buf) = (*det, snap.clone(), buf.clone());
             deciding = None;
-            let (chosen, kind_text) = decide(&mut eng, &snap, &buf, samples, det, age)?;
+            after_transient = false;
+            let was_forced = forced.take();
+            let (chosen, kind_text) = decide(
+                &mut eng,
+                &snap,
+                &buf,
+                samples,
+                det,
+                age,
+                was_forced.is_some(),
+            )?;
             let same = chosen.transition.is_none();
+            if let (true, Some((c0, s0, u0))) = (same, was_forced) {
+                // Nothing gained: go on as if no decision had been taken, the window
+                // tracked with the CF as it was.
+                cf = c0;
+                snis = s0;
+                undo = u0;
+                let idx = cf_index(&records);
+                for l in labels.iter_mut() {
+                    if *l == Label::Cf(usize::MAX) {
+                        *l = Label::Cf(idx);
+                    }
+                }
+                for (j, &ks) in buf.iter().enumerate() {
+                    undo.before_update(ks, &cf);
+                    let info = update_at(&mut cf.nmskf, samples, ks, cfg.friction_lookahead)?;
+                    let sv = snis.push(info.nis, info.n_h);
+                    labels[ks] = Label::Cf(idx);
+                    trace[ks].nis = info.nis;
+                    trace[ks].snis = sv.snis;
+                    trace[ks].snis_boundary = sv.boundary;
+                    decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
+                    since_eval += 1;
+                    age += 1;
+                    if sv.fired {
+                        let (k0, snap) = undo.undo(ks, samples)?;
+                        for l in labels.iter_mut().take(ks + 1).skip(k0) {
+                            if *l != Label::Transient {
+                                *l = Label::Cf(usize::MAX);
+                            }
+                        }
+                        for &kr in &buf[j + 1..] {
+                            labels[kr] = Label::Cf(usize::MAX);
+                        }
+                        deciding = Some((ks, snap, buf[j + 1..].to_vec()));
+                        undo.clear();
+                        break;
+                    }
+                }
+                continue;
+            }
             // Close the old CF's record at its restored state (a false alarm keeps it).
             let mut old = snap.clone();
             if !same {
@@ -2003,7 +2089,16 @@ pub fn run(
             cf_index(&records),
             &info,
         ));
-        if sv.fired {
+        let force = post_tr
+            && after_transient
+            && cf.nmskf.n_contacts() > 0
+            && !sv.fired
+            && undo.oldest_undoable().is_some();
+        after_transient = false;
+        if force {
+            forced = Some((cf.clone(), snis.clone(), undo.clone()));
+        }
+        if sv.fired || force {
             // Undo the last m updates (III-C).
             let (k0, snap) = undo.undo(k, samples)?;
             for l in labels.iter_mut().take(k + 1).skip(k0) {
@@ -2202,6 +2297,7 @@ fn decide(
     samples: &[Sample],
     det: usize,
     age: usize,
+    gains_only: bool,
 ) -> Result<(Candidate, String), EngineError> {
     let lib = eng.lib;
     let from = snap.template;
@@ -2218,7 +2314,8 @@ fn decide(
         .filter(|&tid| {
             let tr = &lib.transitions[tid].transition;
             !(tr.kind == TransitionKind::FalseAlarm
-                || tr.to == from && tr.kind != TransitionKind::Gain)
+                || tr.to == from && tr.kind != TransitionKind::Gain
+                || gains_only && tr.kind != TransitionKind::Gain)
         })
         .collect();
     /// A candidate's transition, its CF and the counters after naming its features.
