@@ -1850,6 +1850,25 @@ impl Undo {
     }
 }
 
+/// The SNIS fired at sample `k` (or a decision is forced there): the CF before the
+/// last `m` updates, undone (III-C), with the undone samples marked as being decided
+/// and the undo history cleared for the CF the decision will choose.
+fn open_decision(
+    undo: &mut Undo,
+    labels: &mut [Label],
+    k: usize,
+    samples: &[Sample],
+) -> Result<Cf, EngineError> {
+    let (k0, snap) = undo.undo(k, samples)?;
+    for l in labels.iter_mut().take(k + 1).skip(k0) {
+        if *l != Label::Transient {
+            *l = Label::Cf(usize::MAX);
+        }
+    }
+    undo.clear();
+    Ok(snap)
+}
+
 /// The NMSKF update of sample `k` of the demonstration, with the samples after it for
 /// the friction model's sliding directions where `lookahead` is set
 /// ([`EngineConfig::friction_lookahead`], [`Nmskf::update_ahead`]).
@@ -1928,7 +1947,6 @@ pub fn run(
     // The CF before each of the last m updates, to undo them.
     let mut undo = Undo::new(m, cfg.friction_lookahead);
     let mut deciding: Option<(usize, Cf, Vec<usize>)> = None;
-    let post_tr = cfg.decide_after_transient;
     let mut after_transient = false;
     // A decision forced after a transient: the CF, SNIS and undo history as they were,
     // to go on from if it finds the same CF.
@@ -2002,17 +2020,11 @@ pub fn run(
                     since_eval += 1;
                     age += 1;
                     if sv.fired {
-                        let (k0, snap) = undo.undo(ks, samples)?;
-                        for l in labels.iter_mut().take(ks + 1).skip(k0) {
-                            if *l != Label::Transient {
-                                *l = Label::Cf(usize::MAX);
-                            }
-                        }
+                        let snap = open_decision(&mut undo, &mut labels, ks, samples)?;
                         for &kr in &buf[j + 1..] {
                             labels[kr] = Label::Cf(usize::MAX);
                         }
                         deciding = Some((ks, snap, buf[j + 1..].to_vec()));
-                        undo.clear();
                         break;
                     }
                 }
@@ -2089,7 +2101,7 @@ pub fn run(
             cf_index(&records),
             &info,
         ));
-        let force = post_tr
+        let force = cfg.decide_after_transient
             && after_transient
             && cf.nmskf.n_contacts() > 0
             && !sv.fired
@@ -2099,15 +2111,8 @@ pub fn run(
             forced = Some((cf.clone(), snis.clone(), undo.clone()));
         }
         if sv.fired || force {
-            // Undo the last m updates (III-C).
-            let (k0, snap) = undo.undo(k, samples)?;
-            for l in labels.iter_mut().take(k + 1).skip(k0) {
-                if *l != Label::Transient {
-                    *l = Label::Cf(usize::MAX);
-                }
-            }
+            let snap = open_decision(&mut undo, &mut labels, k, samples)?;
             deciding = Some((k, snap, Vec::new()));
-            undo.clear();
             continue;
         }
         since_eval += 1;
