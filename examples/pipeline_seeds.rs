@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
-//! [--decide-after-transient true|false]`: SEEDS seeds from
+//! [--decide-after-transient never|rest|always]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! and the simulator's friction coefficient instead of the scenario's (the engine keeps
@@ -32,7 +32,7 @@
 use polyfeat::compare::{fig5_rows, mahalanobis2, match_features, transitions_seen};
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
-use polyfeat::engine::{run, EngineConfig};
+use polyfeat::engine::{run, EngineConfig, TransientDecision};
 use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
@@ -84,8 +84,12 @@ fn main() {
                 cfg.friction_load_cap = value.parse().expect("--friction-load-cap true|false")
             }
             "decide-after-transient" => {
-                cfg.decide_after_transient =
-                    value.parse().expect("--decide-after-transient true|false")
+                cfg.decide_after_transient = match value.as_str() {
+                    "never" | "false" => TransientDecision::Never,
+                    "rest" => TransientDecision::AtRest,
+                    "always" | "true" => TransientDecision::Always,
+                    _ => panic!("--decide-after-transient never|rest|always"),
+                }
             }
             "without-assumption" => {
                 lib.exclude_assumptions(std::slice::from_ref(value))
@@ -94,7 +98,7 @@ fn main() {
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
-                 --friction-load-cap true|false, --decide-after-transient true|false)"
+                 --friction-load-cap true|false, --decide-after-transient never|rest|always)"
             ),
         }
     }

@@ -8,7 +8,7 @@
 
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
-use polyfeat::engine::{run, EngineConfig};
+use polyfeat::engine::{run, EngineConfig, TransientDecision};
 use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
@@ -217,12 +217,18 @@ fn reported_covariances_cover_the_truth() {
 /// as `v3 = v2`; both switch to the new vertex (TR3-H1, TR2-H1) at a false alarm
 /// (measured; seeds 6 and 24, on which this test was first written, take the right
 /// model first since the friction model's central differences,
-/// `EngineConfig::friction_lookahead`).
+/// `EngineConfig::friction_lookahead`). The decisions after transients at rest
+/// (`TransientDecision::AtRest`, the default since session 23) judge these gains on
+/// the window right after their transient and take the new vertex at once, so the
+/// switch is tested with the SNIS's decisions alone.
 #[test]
 fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let cfg = EngineConfig::from_library(&lib);
+    let cfg = EngineConfig {
+        decide_after_transient: TransientDecision::Never,
+        ..EngineConfig::from_library(&lib)
+    };
     let mut checked = 0;
     for seed in [18, 25] {
         let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
@@ -389,20 +395,26 @@ fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
 
 /// `EngineConfig::decide_after_transient`: a contact gained while the object stands
 /// still pushes within the static friction of the others, so the SNIS sees the gain
-/// only once sliding begins; a decision after each transient puts it to the Bayes
-/// factor at once. On `tilted_box` seeds 100–111 (25 Hz, a setting none of the
+/// only once sliding begins; a decision after each transient at rest puts it to the
+/// Bayes factor at once. On `tilted_box` seeds 100–111 (25 Hz, a setting none of the
 /// engine's was chosen on), the transitions not detected within 6 samples after
 /// their transient (a transition decision from `m` samples before the true one to 6
 /// after its transient, with the CF recognised): measured 9 of 48 without the
-/// decisions, 1 with them, and no spurious CF change either way.
+/// decisions, 1 with them (after the transients at rest, the default, or after
+/// every transient), and no spurious CF change in any of the three.
 #[test]
 fn a_decision_after_each_transient_finds_gains_made_at_rest() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library");
-    let off = EngineConfig::from_library(&lib);
-    let on = EngineConfig {
-        decide_after_transient: true,
-        ..off
+    let on = EngineConfig::from_library(&lib);
+    assert_eq!(on.decide_after_transient, TransientDecision::AtRest);
+    let off = EngineConfig {
+        decide_after_transient: TransientDecision::Never,
+        ..on
+    };
+    let always = EngineConfig {
+        decide_after_transient: TransientDecision::Always,
+        ..on
     };
     let tally = |cfg: &EngineConfig| {
         let (mut late, mut spurious, mut total) = (0, 0, 0);
@@ -426,6 +438,14 @@ fn a_decision_after_each_transient_finds_gains_made_at_rest() {
     };
     let (late_off, spurious_off, total) = tally(&off);
     let (late_on, spurious_on, _) = tally(&on);
+    let (late_always, spurious_always, _) = tally(&always);
+    // Only the transients at rest: none of the gains a decision after every
+    // transient finds is lost.
+    assert!(
+        late_on <= late_always && spurious_on <= spurious_always,
+        "late/spurious: at rest {late_on}/{spurious_on}, after every transient \
+         {late_always}/{spurious_always}"
+    );
     assert_eq!(total, 48);
     assert!(
         late_on <= 3 && late_off >= 6,

@@ -24,9 +24,10 @@
 //!    nothing is, less inconsistent than the best candidate), the alarm was the
 //!    model's, a false alarm with a switch (a new contact first taken for an existing
 //!    vertex, at rest). After each transient the gains are put to the same decision
-//!    even where the SNIS is quiet (`EngineConfig::decide_after_transient`: a contact
-//!    gained at rest is within the static friction of the others until sliding
-//!    begins); where the same CF wins there, nothing changes.
+//!    even where the SNIS is quiet, if the contacts stand still after it
+//!    (`EngineConfig::decide_after_transient`: a contact gained at rest is within the
+//!    static friction of the others until sliding begins); where the same CF wins
+//!    there, nothing changes.
 //! 4. **Primitive model** (Table I, TR_i): the hypotheses the library proposes after the
 //!    chosen transition ("new vertex contact", "v_new = v_j" …) are compared by their
 //!    Laplace evidence (eq. 29) on the IEKF projection of the NMSKF posterior.
@@ -229,8 +230,8 @@ pub struct EngineConfig {
     /// spurious change (1), the wall's median error 13° (15°); `tilted_box` 2
     /// spurious changes (3); contact loss unchanged.
     pub false_alarm_unreduced: bool,
-    /// Put the gains to a decision at the first sample after each transient (eq. 24),
-    /// as if the SNIS had fired there: the same CF against the library's gains only,
+    /// Put the gains to a decision at the first sample after a transient (eq. 24), as
+    /// if the SNIS had fired there: the same CF against the library's gains only,
     /// judged on the decision window. A contact gained while the object stands still
     /// pushes within the static friction the old contacts can give, so the SNIS (over
     /// `m` samples) sees it only once sliding begins, often 12–30 samples later; the
@@ -240,20 +241,23 @@ pub struct EngineConfig {
     /// before; with the losses among its candidates a forced decision lost contacts
     /// early, while the contact carried almost no force but still touched).
     ///
-    /// Off by default. Measured in session 22 (`pipeline_seeds -- 40 FIRST
-    /// --decide-after-transient true`, FIRST = 0, 100, 200; 600 runs of the five
-    /// scenarios): transitions detected within 6 samples after their transient 2513 of
-    /// 2760 instead of 2324 (the cube 569 of 600 instead of 510, `tilted_box` 470 of
-    /// 480 instead of 411, the rotated grasp 531 instead of 479), clean runs 427
-    /// instead of 375; but 104 spurious CF changes instead of 94 (the rotated grasp on
-    /// seeds 100–139 27 instead of 11, the prism on 200–239 13 instead of 3, contact
-    /// loss there 10 instead of 4), 7 over the 5 seeds at ten times the paper's sensor
-    /// noise, where `tests/sensor_noise.rs` allows 6, and runs 25–55 % longer
-    /// (every transient inside a CF, at an onset or reversal of sliding friction,
-    /// costs a decision): the pipeline bench's run 0.45 s instead of 0.31 s (best of 3),
-    /// above its 0.43 s target.
+    /// Default [`TransientDecision::AtRest`]: only after the transients at whose end
+    /// the contact points stand still (within the pose sensor's noise over
+    /// [`REST_SECONDS`]), where the friction's direction is unknown and the SNIS is
+    /// blind to a gain; after an onset or a reversal of sliding friction the object
+    /// moves and the SNIS sees a gain itself. Measured in session 23 (`pipeline_seeds
+    /// -- 40 FIRST --decide-after-transient never|rest|always`, FIRST = 0, 100, 200;
+    /// 600 runs of the five scenarios; `always` and `never` as measured in session
+    /// 22): transitions detected within 6 samples after their transient 2522 of 2760
+    /// at rest, 2513 after every transient, 2324 with the SNIS alone; clean runs 432,
+    /// 427, 375; spurious CF changes 89, 104, 94. The pipeline bench's run (seed 1)
+    /// takes 9 % longer than with the SNIS alone, every transient 32 % (best of 7,
+    /// alternating). Where it did worse: the cube on seeds 0–19 has 16 clean runs
+    /// instead of 19 (3 spurious changes instead of 0), the rotated grasp on seeds
+    /// 100–139 21 spurious changes instead of 11, and the prism without the `box`
+    /// assumption a spurious CF5 on 6 of 20 seeds instead of 4.
     /// `tests/engine_sequence.rs` shows the gains it finds on `tilted_box`.
-    pub decide_after_transient: bool,
+    pub decide_after_transient: TransientDecision,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
     /// a vertex and a face of its own) by less than this many nats, the NMSKF is
@@ -343,7 +347,7 @@ impl Default for EngineConfig {
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             false_alarm_unreduced: true,
-            decide_after_transient: false,
+            decide_after_transient: TransientDecision::AtRest,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
             friction_lookahead: true,
@@ -576,6 +580,67 @@ struct CfRecord {
 enum Label {
     Cf(usize),
     Transient,
+}
+
+/// Which transients (eq. 24) put the gains to a decision where the SNIS is quiet
+/// ([`EngineConfig::decide_after_transient`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum TransientDecision {
+    /// None: decisions are the SNIS's alone.
+    #[default]
+    Never,
+    /// Those after which the contact points stand still ([`REST_SECONDS`]): there
+    /// the friction direction is unknown and a gain's push is within the static
+    /// friction of the old contacts, which hides it from the SNIS until sliding
+    /// begins. Where the object moves after a transient (an onset or a reversal of
+    /// sliding friction), the friction model already knows the direction and the
+    /// SNIS sees a gain.
+    AtRest,
+    /// Every transient.
+    Always,
+}
+
+/// How long (s) after a transient the contact points must stay still for
+/// [`TransientDecision::AtRest`].
+pub const REST_SECONDS: f64 = 0.5;
+
+/// Whether every contact point of `nmskf`'s ECs (at its linearisation point) stays
+/// within the pose sensor's noise of where it is at sample `k` over the next `n`
+/// samples: its displacement `(R_j − R_k) c + t_j − t_k` below the 99.9 % point of
+/// χ²(3) (16.27) for the noise of two measured poses, `2 (σ_t² + |c|² σ_θ²)` per axis
+/// (the largest variances of the sensor's position and orientation). With no
+/// samples after `k`, not at rest (nothing shows it).
+fn contacts_at_rest(
+    nmskf: &Nmskf,
+    samples: &[Sample],
+    k: usize,
+    n: usize,
+    noise: &NoiseModel,
+) -> bool {
+    let Some(s0) = samples.get(k) else {
+        return false;
+    };
+    if k + 1 >= samples.len() {
+        return false;
+    }
+    let var_t = (0..3).map(|i| noise.pose[(i, i)]).fold(0.0, f64::max);
+    let var_r = (3..6).map(|i| noise.pose[(i, i)]).fold(0.0, f64::max);
+    let points: Vec<Vector3<f64>> = nmskf
+        .blocks()
+        .iter()
+        .map(|b| {
+            s0.pose
+                .inverse_transform(&b.kind.model().contact_point_world(&b.lin, &s0.pose))
+        })
+        .collect();
+    let end = (k + n).min(samples.len() - 1);
+    points.iter().all(|c| {
+        let var = 2.0 * (var_t + c.norm_squared() * var_r);
+        let x0 = s0.pose.transform(c);
+        samples[k + 1..=end]
+            .iter()
+            .all(|s| (s.pose.transform(c) - x0).norm_squared() <= 16.27 * var)
+    })
 }
 
 /// How much the last EC of a CF adds to the wrench space of the others: the norm of
@@ -2101,9 +2166,19 @@ pub fn run(
             cf_index(&records),
             &info,
         ));
-        let force = cfg.decide_after_transient
-            && after_transient
+        let force = after_transient
             && cf.nmskf.n_contacts() > 0
+            && match cfg.decide_after_transient {
+                TransientDecision::Never => false,
+                TransientDecision::Always => true,
+                TransientDecision::AtRest => contacts_at_rest(
+                    &cf.nmskf,
+                    samples,
+                    k,
+                    samples_in(REST_SECONDS, samples).max(2),
+                    &cfg.sensor_noise,
+                ),
+            }
             && !sv.fired
             && undo.oldest_undoable().is_some();
         after_transient = false;
