@@ -47,6 +47,19 @@ pub enum FrictionAtRestArg {
     Disk,
 }
 
+/// `run --decide-after-transient`: which transients put the gains to a decision where
+/// the SNIS is quiet ([`crate::engine::TransientDecision`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TransientDecisionArg {
+    /// Those after which the contacts stand still (the default).
+    #[default]
+    Rest,
+    /// None: the SNIS alone.
+    Never,
+    /// Every transient.
+    Always,
+}
+
 /// Arguments of `run`.
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
@@ -89,6 +102,13 @@ pub struct RunArgs {
     /// and raises spurious changes on a noisy sensor (README).
     #[arg(long, value_enum, default_value_t = FrictionAtRestArg::Circle)]
     pub friction_at_rest: FrictionAtRestArg,
+    /// Which transients put the contact gains to a decision even where the SNIS is
+    /// quiet: `rest` (default), those after which the contacts stand still, where a
+    /// gained contact's push is within the static friction of the others and the
+    /// SNIS would see it only once sliding begins; `never`, the SNIS alone; `always`,
+    /// every transient (slower, more spurious changes: README).
+    #[arg(long, value_enum, default_value_t = TransientDecisionArg::Rest)]
+    pub decide_after_transient: TransientDecisionArg,
 }
 
 /// `run --sensor-noise`.
@@ -751,6 +771,11 @@ fn run_inner(a: &RunArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<()
         cfg.friction_at_rest = crate::filter::nmskf::FrictionAtRest::Disk;
         cfg.friction_load_cap = true;
     }
+    cfg.decide_after_transient = match a.decide_after_transient {
+        TransientDecisionArg::Rest => crate::engine::TransientDecision::AtRest,
+        TransientDecisionArg::Never => crate::engine::TransientDecision::Never,
+        TransientDecisionArg::Always => crate::engine::TransientDecision::Always,
+    };
     let demo = io::read_demonstration(&a.demo, min_samples(&cfg))?;
     show_warnings(err, &demo.warnings).map_err(|e| IoError::Write {
         path: "<stderr>".into(),
