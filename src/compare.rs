@@ -11,7 +11,9 @@
 //! no other unpaired true contact could take it; the contacts gained at a transition
 //! are paired first. This is repeated until nothing changes. A true feature whose
 //! estimated counterpart is already paired with another true feature (a wrong merge)
-//! stays unmatched.
+//! stays unmatched; the face of its gained contact is still paired where that is
+//! unique (`v4 = v1` on a wall that holds the whole edge v1–v4: v4 unmatched, the
+//! wall matched).
 
 use crate::engine::report::{ModelReport, SegmentKind as EstKind, SegmentReport};
 use crate::sim::{SegmentKind as TruthKind, Truth};
@@ -91,6 +93,47 @@ fn bind_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
     bound
 }
 
+/// Faces only: pair the unmatched true face of a contact of `tc` with the estimated
+/// face of `ec` where the contact's vertex cannot be paired (the model names, for it,
+/// a vertex already paired with another true vertex: a merge such as `v4 = v1`, where
+/// the whole edge v1–v4 lies in the wall) and that face is the only one consistent
+/// with the pairs already made, and no other unpaired true face could take it.
+fn bind_faces_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
+    let open: Vec<(&str, &str)> = tc
+        .iter()
+        .filter(|(tv, tf)| !m.faces.contains_key(*tf) && !m.vertices.contains_key(*tv))
+        .copied()
+        .collect();
+    let cands: Vec<Vec<&str>> = open
+        .iter()
+        .map(|(tv, tf)| {
+            let mut c: Vec<&str> = ec
+                .iter()
+                .filter(|(ev, ef)| consistent(&m.faces, tf, ef) && !consistent(&m.vertices, tv, ev))
+                .map(|(_, ef)| *ef)
+                .collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        })
+        .collect();
+    let mut bound = false;
+    for (i, (_, tf)) in open.iter().enumerate() {
+        if let [e] = cands[i].as_slice() {
+            let claimed = open
+                .iter()
+                .zip(&cands)
+                .filter(|((_, f), c)| f != tf && c.contains(e))
+                .count();
+            if claimed == 0 && consistent(&m.faces, tf, e) {
+                bind(&mut m.faces, tf, e);
+                bound = true;
+            }
+        }
+    }
+    bound
+}
+
 /// Match the estimated features of `model` to the true features of `truth` by their
 /// contacts (see the module docs). The contacts gained at each true transition are
 /// paired first with those gained in the model, then whole contact sets; a pairing is
@@ -146,6 +189,11 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
         if !changed {
             for (t, e) in &pairs {
                 changed |= bind_unique(&mut m, t, e);
+            }
+        }
+        if !changed {
+            for (t, e) in &gained {
+                changed |= bind_faces_unique(&mut m, t, e);
             }
         }
         if !changed {

@@ -236,6 +236,49 @@ fn a_wrong_merge_leaves_the_true_feature_unmatched() {
 }
 
 #[test]
+fn a_wall_contact_merged_into_an_old_vertex_still_matches_the_wall() {
+    // The engine took the wall contact at v1's vertex (`v4 = v1`: the whole edge
+    // v1–v4 lies in the wall), and the demonstration ends in that CF (as
+    // `tilted_box` does), so no other contact names the wall.
+    let mut s = shuffled();
+    s[8] = seg(
+        407,
+        599,
+        C,
+        &[("q9", "fb"), ("q9", "fa"), ("q7", "fa"), ("q3", "fa")],
+    );
+    s.truncate(9);
+    let mut t = truth();
+    t.segments.truncate(9);
+    t.segments[8].end = 599;
+    let m = match_features(&model(s), &t);
+    assert_eq!(m.vertices.get("v1").map(String::as_str), Some("q9"));
+    assert_eq!(
+        m.vertices.get("v4"),
+        None,
+        "q9 is v1's; v4 was merged into it"
+    );
+    assert_eq!(m.faces.get("f1").map(String::as_str), Some("fa"));
+    assert_eq!(
+        m.faces.get("f2").map(String::as_str),
+        Some("fb"),
+        "the wall"
+    );
+    // A merge into a vertex on the floor does not make the wall the floor: with the
+    // wall contact named on the floor face, f2 has no face of its own to match.
+    let mut s = shuffled();
+    s[8] = seg(
+        407,
+        502,
+        C,
+        &[("q9", "fa"), ("q9", "fa"), ("q7", "fa"), ("q3", "fa")],
+    );
+    s.truncate(9);
+    let m = match_features(&model(s), &t);
+    assert_eq!(m.faces.get("f2"), None, "{:?}", m.faces);
+}
+
+#[test]
 fn a_missed_cf_leaves_its_new_features_unmatched() {
     // The wall contacts were never recognised.
     let mut s = shuffled();
