@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
-//! [--decide-after-transient never|rest|always]`: SEEDS seeds from
+//! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! and the simulator's friction coefficient instead of the scenario's (the engine keeps
@@ -83,6 +83,9 @@ fn main() {
             "friction-load-cap" => {
                 cfg.friction_load_cap = value.parse().expect("--friction-load-cap true|false")
             }
+            "forced-wrench-test" => {
+                cfg.forced_wrench_test = value.parse().expect("--forced-wrench-test true|false")
+            }
             "decide-after-transient" => {
                 cfg.decide_after_transient = match value.as_str() {
                     "never" | "false" => TransientDecision::Never,
@@ -98,7 +101,7 @@ fn main() {
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
-                 --friction-load-cap true|false, --decide-after-transient never|rest|always)"
+                 --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false)"
             ),
         }
     }

@@ -134,12 +134,9 @@ fn a_prism_is_modelled_without_the_box_assumption() {
     }
     assert_eq!(checked, 24);
     // A known problem, not hidden: late in the f-f + v-f segment a second wall contact
-    // is sometimes taken (seeds 0, 4 and 5 here; 6 of seeds 0–19, 4 with the SNIS's
-    // decisions alone, `TransientDecision::Never`: on seed 4 the CF4 model taken after
-    // the earlier transitions found sooner has 17 instead of 20 parameters and turns
-    // inconsistent later),
-    // the friction misfit bought as a contact.
-    assert!(spurious <= 3, "a spurious CF5 on {spurious} of 8 seeds");
+    // is sometimes taken (seeds 0 and 5 here; 4 of seeds 0–19), the friction misfit
+    // bought as a contact.
+    assert!(spurious <= 2, "a spurious CF5 on {spurious} of 8 seeds");
     // 95 % ellipsoids: a calibrated covariance leaves at most 3 of 24 outside with
     // probability 97 %.
     assert!(covered >= 21, "covered {covered} of {checked}");

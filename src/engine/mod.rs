@@ -245,19 +245,33 @@ pub struct EngineConfig {
     /// the contact points stand still (within the pose sensor's noise over
     /// [`REST_SECONDS`]), where the friction's direction is unknown and the SNIS is
     /// blind to a gain; after an onset or a reversal of sliding friction the object
-    /// moves and the SNIS sees a gain itself. Measured in session 23 (`pipeline_seeds
-    /// -- 40 FIRST --decide-after-transient never|rest|always`, FIRST = 0, 100, 200;
-    /// 600 runs of the five scenarios; `always` and `never` as measured in session
-    /// 22): transitions detected within 6 samples after their transient 2522 of 2760
-    /// at rest, 2513 after every transient, 2324 with the SNIS alone; clean runs 432,
-    /// 427, 375; spurious CF changes 89, 104, 94. The pipeline bench's run (seed 1)
-    /// takes 9 % longer than with the SNIS alone, every transient 32 % (best of 7,
-    /// alternating). Where it did worse: the cube on seeds 0–19 has 16 clean runs
-    /// instead of 19 (3 spurious changes instead of 0), the rotated grasp on seeds
-    /// 100–139 21 spurious changes instead of 11, and the prism without the `box`
-    /// assumption a spurious CF5 on 6 of 20 seeds instead of 4.
+    /// moves and the SNIS sees a gain itself. The same CF is judged there on its
+    /// wrench rows ([`EngineConfig::forced_wrench_test`]). Measured in session 23
+    /// (`pipeline_seeds -- 40 FIRST --decide-after-transient never|rest|always`, FIRST
+    /// = 0, 100, 200; 600 runs of the five scenarios; `always` and `never` as
+    /// measured in session 22, on all rows): transitions detected within 6 samples
+    /// after their transient 2604 of 2760 at rest (2522 on all rows), 2513 after every
+    /// transient, 2324 with the SNIS alone; clean runs 481 (432), 427, 375; spurious
+    /// CF changes 90 (89), 104, 94. The pipeline bench's run (seed 1) takes 8–13 %
+    /// longer than with the SNIS alone, after every transient about 30 % (best of 7,
+    /// alternating). Where it does worse than the SNIS alone: the cube's spurious
+    /// changes 15 instead of 10 (with 584 instead of 510 of 600 transitions within 6
+    /// samples), contact loss 10 instead of 8.
     /// `tests/engine_sequence.rs` shows the gains it finds on `tilted_box`.
     pub decide_after_transient: TransientDecision,
+    /// In a decision after a transient ([`EngineConfig::decide_after_transient`]),
+    /// judge the same CF's consistency over the window on its wrench rows alone
+    /// (`nis − nis_pose`, [`UpdateInfo::nis_pose`]), where a gained contact shows; the
+    /// gains are judged on all their rows, as at an SNIS alarm. On all rows the misfit
+    /// of a contact gained at rest (in the two or three wrench directions its push
+    /// adds, over the part of the window after its force has built up) is diluted by
+    /// the pose rows and by the window's first samples, and the same CF stayed
+    /// consistent. Measured in session 23 over 600 runs (`pipeline_seeds -- 40 FIRST`,
+    /// FIRST = 0, 100, 200; against all rows): transitions detected within 6 samples
+    /// after their transient 2604 of 2760 against 2522 (the prism 388 of 480 against
+    /// 348, the cube 584 of 600 against 568, the rotated grasp 559 against 539), clean
+    /// runs 481 against 432, spurious CF changes 90 against 89.
+    pub forced_wrench_test: bool,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
     /// a vertex and a face of its own) by less than this many nats, the NMSKF is
@@ -348,6 +362,7 @@ impl Default for EngineConfig {
             vertex_prior_support: 7.0,
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
+            forced_wrench_test: true,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
             friction_lookahead: true,
@@ -1806,6 +1821,18 @@ impl Candidate {
         }
     }
 
+    /// The window's χ² and its degrees of freedom over the wrench rows alone
+    /// (`nis − nis_pose` per sample, `n_h` less one pose equation per EC): where a
+    /// gained contact shows.
+    fn wrench_stat(&self) -> (f64, usize) {
+        self.infos.iter().fold((0.0, 0), |(s, d), i| {
+            (
+                s + (i.nis - i.nis_pose).max(0.0),
+                d + i.n_h.saturating_sub(i.pose_z.len()),
+            )
+        })
+    }
+
     /// The standardised χ² excess of the window, `(stat − dof) / √(2 dof)`: how
     /// inconsistent the candidate is, where none is consistent.
     fn excess(&self) -> f64 {
@@ -2616,8 +2643,20 @@ fn decide(
         }
     }
     let alpha = eng.cfg.snis_alpha;
+    let on_wrench = gains_only && eng.cfg.forced_wrench_test;
     let consistent: Vec<usize> = (0..cands.len())
-        .filter(|&i| cands[i].stat.is_finite() && p_value(cands[i].stat, cands[i].dof) > alpha)
+        .filter(|&i| {
+            let c = &cands[i];
+            if !c.stat.is_finite() {
+                return false;
+            }
+            let (stat, dof) = if on_wrench && c.transition.is_none() {
+                c.wrench_stat()
+            } else {
+                (c.stat, c.dof)
+            };
+            p_value(stat, dof) > alpha
+        })
         .collect();
     let pick = if consistent.is_empty() {
         // None is consistent: the least inconsistent (standardised χ² excess).
