@@ -456,3 +456,47 @@ fn a_decision_after_each_transient_finds_gains_made_at_rest() {
         "spurious CF changes: {spurious_on} with, {spurious_off} without"
     );
 }
+
+/// `EngineConfig::forced_wrench_test`: in the decision after a transient at rest the
+/// same CF is judged on its wrench rows, where a gained contact shows. On
+/// `prism_in_corner` the wall contact's force builds up over 1.5 s after its
+/// transient, and judged on all its rows the same CF stayed consistent over the
+/// window: on seeds 12, 13, 14 and 17 (measured) the wall contact is detected within 6
+/// samples after its transient with the wrench rows, and later without them.
+#[test]
+fn a_decision_after_a_transient_judges_the_same_cf_on_its_wrench_rows() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library");
+    let on = EngineConfig::from_library(&lib);
+    assert!(on.forced_wrench_test);
+    let off = EngineConfig {
+        forced_wrench_test: false,
+        ..on
+    };
+    let in_time = |cfg: &EngineConfig| {
+        let mut n = 0;
+        for seed in [12, 13, 14, 17] {
+            let sim = simulate(&scenario("prism_in_corner").unwrap(), seed).unwrap();
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            // The wall contact: the last true transition.
+            let t = *sim.truth.transitions().last().unwrap();
+            let settled = sim.truth.settled(t);
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            let hit = seen
+                .transitions
+                .iter()
+                .any(|&(tt, h)| tt == t && h.is_some());
+            let decided = out.model.decisions.iter().any(|d| {
+                d.what == "transition" && d.sample + cfg.snis_window >= t && d.sample <= settled + 6
+            });
+            n += usize::from(hit && decided);
+        }
+        n
+    };
+    let (n_on, n_off) = (in_time(&on), in_time(&off));
+    assert!(
+        n_on >= 3 && n_off <= 1,
+        "wall contacts detected within 6 samples after their transient: {n_on} of 4 on \
+         the wrench rows, {n_off} of 4 on all rows"
+    );
+}
