@@ -13,25 +13,6 @@ use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
 
-/// `(start, end, formation, hypothesis)` of every segment of a model file.
-fn segments(path: &Path) -> Vec<(u64, u64, String, String)> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).expect("model.json is JSON");
-    v["segments"]
-        .as_array()
-        .expect("segments")
-        .iter()
-        .map(|s| {
-            (
-                s["start"].as_u64().unwrap(),
-                s["end"].as_u64().unwrap(),
-                s["formation"].as_str().unwrap().to_string(),
-                s["hypothesis"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect()
-}
-
 /// First sample of the first segment of `formation`.
 fn first_with(segs: &[(u64, u64, String, String)], formation: &str) -> u64 {
     segs.iter()

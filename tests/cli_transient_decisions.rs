@@ -14,25 +14,6 @@ use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
 
-/// `(start, end, formation, hypothesis)` of every segment of a model file.
-fn segments(path: &Path) -> Vec<(u64, u64, String, String)> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).expect("model.json is JSON");
-    v["segments"]
-        .as_array()
-        .expect("segments")
-        .iter()
-        .map(|s| {
-            (
-                s["start"].as_u64().unwrap(),
-                s["end"].as_u64().unwrap(),
-                s["formation"].as_str().unwrap().to_string(),
-                s["hypothesis"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect()
-}
-
 #[test]
 fn decisions_after_transients_at_rest_are_the_default_and_find_a_gain_at_rest() {
     let dir = tmp();
