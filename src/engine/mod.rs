@@ -3052,6 +3052,68 @@ mod tests {
         assert_eq!(checked, 11);
     }
 
+    /// [`contacts_at_rest`] watches the contact points, not the gripper: a rotation
+    /// about the contact point leaves it at rest, the same rotation about the gripper
+    /// origin or a translation of 2.5 mm over the window does not, and the pose
+    /// sensor's own noise (±1 σ on every axis, alternating) is rest. The threshold for
+    /// the paper's sensor at this vertex (0.37 m from the gripper) is
+    /// `√(16.27 · 2 (σ_t² + |c|² σ_θ²))` ≈ 1.2 mm.
+    #[test]
+    fn contacts_at_rest_watches_the_contact_points() {
+        use crate::geometry::exp_so3;
+        use nalgebra::{Matrix3, Vector6};
+        let p = Vector3::new(0.125, 0.125, 0.315);
+        let f = cf(&[([p.x, p.y, p.z], [0.0, 0.0, 1.0], 0.68)]);
+        let noise = NoiseModel::paper_sensor();
+        let c0 = Vector3::new(0.6, 0.0, 0.68);
+        let at = |k: usize, r: Matrix3<f64>, t: Vector3<f64>| Sample {
+            t: k as f64 * 0.1,
+            pose: Pose { r, t },
+            wrench: Vector6::zeros(),
+        };
+        let run = |pose: &dyn Fn(usize) -> (Matrix3<f64>, Vector3<f64>)| {
+            let samples: Vec<Sample> = (0..8)
+                .map(|k| {
+                    let (r, t) = pose(k);
+                    at(k, r, t)
+                })
+                .collect();
+            contacts_at_rest(&f, &samples, 1, 5, &noise)
+        };
+        let still = |_| (Matrix3::identity(), c0 - p);
+        assert!(run(&still));
+        // 0.5 mm per sample: 2.5 mm over the five samples after the first.
+        let sliding = |k: usize| (Matrix3::identity(), c0 - p + Vector3::x() * 5e-4 * k as f64);
+        assert!(!run(&sliding));
+        // 0.1 mm per sample: 0.5 mm in all, within the noise.
+        let creeping = |k: usize| (Matrix3::identity(), c0 - p + Vector3::x() * 1e-4 * k as f64);
+        assert!(run(&creeping));
+        // 2° per sample about the contact point (the gripper origin moves 13 mm per
+        // sample) and about the gripper origin (the contact point moves).
+        let axis = Vector3::new(0.0, 0.0, 1.0);
+        let about_contact = |k: usize| {
+            let r = exp_so3(&(axis * (2.0f64.to_radians() * k as f64)));
+            (r, c0 - r * p)
+        };
+        assert!(run(&about_contact));
+        let about_origin = |k: usize| {
+            let r = exp_so3(&(axis * (2.0f64.to_radians() * k as f64)));
+            (r, c0 - p)
+        };
+        assert!(!run(&about_origin));
+        // The sensor's noise: ±σ on each position axis and about x, alternating.
+        let (st, sr) = (1e-4, 5e-4);
+        let noisy = |k: usize| {
+            let s = if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+            let r = exp_so3(&Vector3::new(s * sr, 0.0, 0.0));
+            (r, c0 - p + Vector3::new(s * st, -s * st, s * st))
+        };
+        assert!(run(&noisy));
+        // Nothing after the sample: not at rest.
+        let one = vec![at(0, Matrix3::identity(), c0 - p)];
+        assert!(!contacts_at_rest(&f, &one, 0, 5, &noise));
+    }
+
     /// A CF of v-f contacts `(vertex, face normal, offset)` at their true geometry.
     fn cf(contacts: &[([f64; 3], [f64; 3], f64)]) -> Nmskf {
         let noise = NoiseModel::paper_sensor();
