@@ -63,19 +63,7 @@ fn the_disk_is_the_engine_option_and_finds_the_wall_sooner() {
     cfg.friction_at_rest = FrictionAtRest::Disk;
     cfg.friction_load_cap = true;
     let demo = read_demonstration(&dir.path().join("demo.csv"), 10).unwrap();
-    let api = run(&lib, &cfg, &demo.samples, &mut |_| {}).unwrap().model;
-    let api: Vec<(u64, u64, String, String)> = api
-        .segments
-        .iter()
-        .map(|s| {
-            (
-                s.start as u64,
-                s.end as u64,
-                s.formation.clone(),
-                s.hypothesis.clone(),
-            )
-        })
-        .collect();
+    let api = report_segments(&run(&lib, &cfg, &demo.samples, &mut |_| {}).unwrap().model);
     assert_eq!(models[1], api, "the binary's disk run is the engine's");
     // The wall contact: the simulator's transition and its transient.
     let sim = simulate(&scenario("prism_in_corner").unwrap(), 2).unwrap();

@@ -54,20 +54,7 @@ fn decisions_after_transients_at_rest_are_the_default_and_find_a_gain_at_rest() 
             decide_after_transient: d,
             ..EngineConfig::from_library(&lib)
         };
-        run(&lib, &cfg, &demo.samples, &mut |_| {})
-            .unwrap()
-            .model
-            .segments
-            .iter()
-            .map(|s| {
-                (
-                    s.start as u64,
-                    s.end as u64,
-                    s.formation.clone(),
-                    s.hypothesis.clone(),
-                )
-            })
-            .collect()
+        report_segments(&run(&lib, &cfg, &demo.samples, &mut |_| {}).unwrap().model)
     };
     assert_eq!(
         models[1],

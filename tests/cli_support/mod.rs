@@ -119,3 +119,20 @@ pub fn segments(path: &Path) -> Vec<(u64, u64, String, String)> {
         })
         .collect()
 }
+
+/// The same tuples of a model the library API returned.
+pub fn report_segments(
+    m: &polyfeat::engine::report::ModelReport,
+) -> Vec<(u64, u64, String, String)> {
+    m.segments
+        .iter()
+        .map(|s| {
+            (
+                s.start as u64,
+                s.end as u64,
+                s.formation.clone(),
+                s.hypothesis.clone(),
+            )
+        })
+        .collect()
+}
