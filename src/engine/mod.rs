@@ -632,12 +632,10 @@ fn contacts_at_rest(
     n: usize,
     noise: &NoiseModel,
 ) -> bool {
-    let Some(s0) = samples.get(k) else {
-        return false;
-    };
     if k + 1 >= samples.len() {
         return false;
     }
+    let s0 = &samples[k];
     let var_t = (0..3).map(|i| noise.pose[(i, i)]).fold(0.0, f64::max);
     let var_r = (3..6).map(|i| noise.pose[(i, i)]).fold(0.0, f64::max);
     let points: Vec<Vector3<f64>> = nmskf
@@ -2195,6 +2193,8 @@ pub fn run(
         ));
         let force = after_transient
             && cf.nmskf.n_contacts() > 0
+            && !sv.fired
+            && undo.oldest_undoable().is_some()
             && match cfg.decide_after_transient {
                 TransientDecision::Never => false,
                 TransientDecision::Always => true,
@@ -2205,9 +2205,7 @@ pub fn run(
                     samples_in(REST_SECONDS, samples).max(2),
                     &cfg.sensor_noise,
                 ),
-            }
-            && !sv.fired
-            && undo.oldest_undoable().is_some();
+            };
         after_transient = false;
         if force {
             forced = Some((cf.clone(), snis.clone(), undo.clone()));
