@@ -393,6 +393,21 @@ fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
     );
 }
 
+/// Issue 4's measure for the true transition at `t`: a `transition` decision from `m`
+/// samples before it to 6 samples after its transient.
+fn decided_in_time(
+    model: &polyfeat::engine::report::ModelReport,
+    truth: &polyfeat::sim::Truth,
+    t: usize,
+    m: usize,
+) -> bool {
+    let settled = truth.settled(t);
+    model
+        .decisions
+        .iter()
+        .any(|d| d.what == "transition" && d.sample + m >= t && d.sample <= settled + 6)
+}
+
 /// `EngineConfig::decide_after_transient`: a contact gained while the object stands
 /// still pushes within the static friction of the others, so the SNIS sees the gain
 /// only once sliding begins; a decision after each transient at rest puts it to the
@@ -423,12 +438,7 @@ fn a_decision_after_each_transient_finds_gains_made_at_rest() {
             let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
             let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
             for &(t, hit) in &seen.transitions {
-                let settled = sim.truth.settled(t);
-                let decided = out.model.decisions.iter().any(|d| {
-                    d.what == "transition"
-                        && d.sample + cfg.snis_window >= t
-                        && d.sample <= settled + 6
-                });
+                let decided = decided_in_time(&out.model, &sim.truth, t, cfg.snis_window);
                 late += usize::from(!(hit.is_some() && decided));
                 total += 1;
             }
@@ -480,15 +490,12 @@ fn a_decision_after_a_transient_judges_the_same_cf_on_its_wrench_rows() {
             let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
             // The wall contact: the last true transition.
             let t = *sim.truth.transitions().last().unwrap();
-            let settled = sim.truth.settled(t);
             let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
             let hit = seen
                 .transitions
                 .iter()
                 .any(|&(tt, h)| tt == t && h.is_some());
-            let decided = out.model.decisions.iter().any(|d| {
-                d.what == "transition" && d.sample + cfg.snis_window >= t && d.sample <= settled + 6
-            });
+            let decided = decided_in_time(&out.model, &sim.truth, t, cfg.snis_window);
             n += usize::from(hit && decided);
         }
         n
