@@ -272,6 +272,22 @@ pub struct EngineConfig {
     /// 348, the cube 584 of 600 against 568, the rotated grasp 559 against 539), clean
     /// runs 481 against 432, spurious CF changes 90 against 89.
     pub forced_wrench_test: bool,
+    /// Build the NMSKF's pose rows at the measured pose projected onto the CF's contact
+    /// manifold ([`NmskfConfig::project_pose`]), so that the pose noise is not counted
+    /// as excitation where the contacts pin the pose. Off by default. Measured in
+    /// session 24 over 600 runs (`pipeline_seeds -- 40 FIRST --project-pose true`,
+    /// FIRST = 0, 100, 200; against off): transitions within 6 samples after their
+    /// transients 2624 of 2760 against 2604, clean runs 481 either way, spurious CF
+    /// changes 60 against 90 (the cube 1 against 15, the prism 2 against 22, contact
+    /// loss 2 against 10; but the rotated grasp 51 against 41, `tilted_box` 4 against
+    /// 2); the vertices along edges and in faces far nearer their truth. What keeps it
+    /// off: the pipeline bench's run takes 40 % longer (0.68 s against 0.48 s, best of
+    /// 7 alternating; the IEKF projections take 19 Gauss–Newton iterations on average
+    /// instead of 14, over 13 % more projections), and the cube's wall, whose tilt no
+    /// motion of CF4 excites, is no longer held near its start by the scatter of the
+    /// measured poses: over seeds 0–19 12.6° off in the median instead of 4.3°, c2's
+    /// mean (error/σ)² 14.8 instead of 1.92.
+    pub project_pose: bool,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
     /// a vertex and a face of its own) by less than this many nats, the NMSKF is
@@ -363,6 +379,7 @@ impl Default for EngineConfig {
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
+            project_pose: false,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
             friction_lookahead: true,
@@ -2020,6 +2037,7 @@ pub fn run(
     ncfg.friction_load_cap = cfg.friction_load_cap;
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     ncfg.track_pose_information = cfg.wrench_information < 1.0;
+    ncfg.project_pose = cfg.project_pose;
     let mut cf = Cf::new(free, Nmskf::new(ncfg)?);
     let m = cfg.snis_window.max(1);
     let mut snis = Snis::new(m, cfg.snis_alpha);

@@ -59,6 +59,17 @@
 //! data information that no force model enters (see
 //! [`Information::discount_wrench`](crate::filter::iekf::Information::discount_wrench)).
 //!
+//! **Pose rows on the contact manifold** ([`NmskfConfig::project_pose`]). The rows
+//! `H(z)` of the pose equations are the pose itself, so the pose noise enters `H` as
+//! well as the innovation (errors in the variables), and in a direction no motion
+//! excites its scatter is counted as excitation. The rows can instead be built at the
+//! measured pose projected onto the CF's contact manifold at the linearisation points
+//! (the smallest correction in the metric of the pose noise that satisfies the pose
+//! equations, [`project_pose`]): where the contacts pin the pose (a face on a face
+//! pins height, roll and pitch) the projected pose carries no noise, and every point of
+//! the object keeps its height, as the true motion does. The innovation stays the
+//! equation at the measured pose; the two differ at second order.
+//!
 //! **Face ties.** Once a model that puts two vertices on one face is selected, the two
 //! ECs' faces can be tied ([`Nmskf::tie_faces`]); the data information is unchanged.
 //!
@@ -174,6 +185,23 @@ pub struct NmskfConfig {
     /// sample for `k` ECs (each symmetric, and stored as its upper triangle, where the
     /// ECs are all of one kind), so off unless a user of the posterior needs it.
     pub track_pose_information: bool,
+    /// Build the pose rows `H(z)` at the measured pose *projected onto the CF's contact
+    /// manifold* (see [`project_pose`]) instead of at the measured pose itself (errors
+    /// in the variables). The rows of the lift are the pose, so the pose noise enters
+    /// `H` and, in a direction the motion leaves unexcited, is counted as excitation: a
+    /// cube sliding flat on the floor moves every point horizontally, but the measured
+    /// poses scatter the wall contact's height by ≈ 0.2 mm, which "observed" the wall's
+    /// tilt about the line the contact slides on and carried the estimate tens of
+    /// degrees away. On the manifold of the CF's other contacts (three on the floor)
+    /// every point keeps its height, and the scatter is gone where the contacts pin the
+    /// pose; the innovation stays `h(µ′, z)` at the measured pose. The scatter's share of
+    /// the pose information ([`LiftedPosterior::pose_noise_information`]) is still
+    /// computed at the measured pose with the full pose noise, which removes more than
+    /// the projected rows hold where the contacts pin the pose: conservative. (With the
+    /// projected pose's own noise `P δz` instead, the reported covariances covered the
+    /// simulator's truth on 86 % of the features matched over 400 runs of the five
+    /// built-in scenarios, against 90 % this way and 91 % without the projection.)
+    pub project_pose: bool,
 }
 
 /// The friction of a contact whose sliding direction is not known.
@@ -246,6 +274,7 @@ impl NmskfConfig {
             friction_at_rest: FrictionAtRest::Circle,
             friction_load_cap: false,
             track_pose_information: false,
+            project_pose: false,
         }
     }
 }
@@ -352,6 +381,73 @@ pub struct PriorInverse {
     pub lifted_log_det: f64,
     /// The inverse of the primitive (IEKF) prior covariance.
     pub primitive: DMatrix<f64>,
+}
+
+/// A pose equation whose residual at the linearisation point exceeds this many of its
+/// standard deviations (`(D Σ Dᵀ)_ii`, with the filter's inflated pose noise) is left
+/// out of [`project_pose`]: its contact's estimate is not yet where the data put it (a
+/// new EC, the step after a transition), and projecting onto it would move the pose by
+/// more than its noise.
+const PROJECTION_MAX_Z: f64 = 3.0;
+
+/// The measured pose projected onto the CF's contact manifold at the minimal
+/// linearisation points (used by [`NmskfConfig::project_pose`]): the smallest
+/// correction in the metric of the pose noise `Σ` that satisfies the pose equations (2)
+/// to first order, one Gauss–Newton step `δz = −Σ Dᵀ (D Σ Dᵀ)⁺ r` with
+/// `r_i = h_i(x̂_i, z)` and `D_i = ∂h_i/∂z`, over the equations within
+/// [`PROJECTION_MAX_Z`] of their noise. Returns the projected pose and
+/// `P = I − Σ Dᵀ (D Σ Dᵀ)⁺ D`, which maps the pose noise `δz` onto the projected pose's
+/// (`δẑ = P δz`); `None` when no equation takes part.
+pub(crate) fn project_pose(
+    blocks: &[Block],
+    pose: &Pose,
+    sigma: &Matrix6<f64>,
+) -> Option<(Pose, Matrix6<f64>)> {
+    // In the whitened pose space (`Σ = L Lᵀ`, `A = D L`): `Σ Dᵀ (D Σ Dᵀ)⁺ = L A⁺` and
+    // `A⁺ = (AᵀA)⁺ Aᵀ`, so everything is 6 × 6 whatever the number of equations:
+    // `δz = −L M⁺ Lᵀ Dᵀ r` and `P = I − L M⁺ Lᵀ DᵀD` with `M = Lᵀ DᵀD L`.
+    let l = sigma.cholesky()?.l();
+    let (mut dtd, mut dtr) = (Matrix6::zeros(), Vector6::zeros());
+    let mut used = 0;
+    for b in blocks {
+        let model = b.kind.model();
+        let ri = model.pose_residual(&b.lin, pose);
+        let di = model.pose_jac_z(&b.lin, pose);
+        let var = (di.transpose() * sigma * di)[(0, 0)];
+        if !(ri.is_finite() && var > 0.0 && var.is_finite()) {
+            continue;
+        }
+        if ri * ri <= PROJECTION_MAX_Z * PROJECTION_MAX_Z * var {
+            dtd += di * di.transpose();
+            dtr += di * ri;
+            used += 1;
+        }
+    }
+    if used == 0 {
+        return None;
+    }
+    // More equations than the pose has dimensions, or nearly dependent ones (coplanar
+    // contacts at one point): the pseudo-inverse on the eigenvalues above a relative
+    // tolerance.
+    let m = l.transpose() * dtd * l;
+    let eig = SymmetricEigen::new(m);
+    let top = eig.eigenvalues.iter().cloned().fold(0.0_f64, f64::max);
+    if !(top > 0.0 && top.is_finite()) {
+        return None;
+    }
+    let mut m_pinv = Matrix6::zeros();
+    for (k, &ev) in eig.eigenvalues.iter().enumerate() {
+        if ev > 1e-10 * top {
+            let v = eig.eigenvectors.column(k);
+            m_pinv += (v * v.transpose()) / ev;
+        }
+    }
+    let g = l * m_pinv * l.transpose();
+    let dz = -(g * dtr);
+    if !dz.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    Some((pose.perturbed(&dz), Matrix6::identity() - g * dtd))
 }
 
 /// `m` in the leading block of an `n × n` zero matrix (a new EC's rows and columns).
@@ -1468,7 +1564,16 @@ impl Nmskf {
         sc.a.resize(m * 6, 0.0);
         sc.s.clear();
         sc.s.resize(m * m, 0.0);
-        // Pose rows (eq. 2), exactly linear in the block's lift.
+        // The pose at which the rows are built: the measured one, or its projection
+        // onto the contact manifold (`project_pose`).
+        let projected = if cfg.project_pose && k > 0 {
+            project_pose(blocks, &sample.pose, &cfg.noise.pose)
+        } else {
+            None
+        };
+        let row_pose = projected.as_ref().map_or(&sample.pose, |(z, _)| z);
+        // Pose rows (eq. 2), exactly linear in the block's lift; the innovation is the
+        // equation at the measured pose.
         for (i, b) in blocks.iter().enumerate() {
             let model = b.kind.model();
             let nl = model.n_lift();
@@ -1480,6 +1585,9 @@ impl Nmskf {
                 val += row[j] * xl[j];
             }
             sc.e0[i] = val;
+            if projected.is_some() {
+                model.pose_row(row_pose, row);
+            }
             sc.span.push((b.offset, b.offset + nl));
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
             sc.a[i * 6..i * 6 + 6].copy_from_slice(dz.as_slice());
@@ -3152,6 +3260,111 @@ mod tests {
             f.add_contact(EcKind::VertexFace, &x0, &pc).unwrap();
         }
         (f, (0..120).map(sample).collect())
+    }
+
+    /// [`super::project_pose`] against its definition, at random perturbations of a pose
+    /// on the manifold of three floor contacts and one wall contact: the pose
+    /// equations (2) vanish at the projected pose to second order, the correction
+    /// `δ` is the smallest one in the metric of `Σ` (`Σ⁻¹ δ` lies in the span of the
+    /// rows `D_i`, which characterises the minimum-norm solution of `D δ = −r`), and
+    /// `P` is the projector onto the constraints' null space (`D P = 0`, `P² = P`). An
+    /// equation beyond the gate (a wall estimate 5 cm off) is left out: it keeps its
+    /// residual, and the floor's equations still vanish.
+    #[test]
+    fn the_projected_pose_lies_on_the_contact_manifold() {
+        use crate::geometry::{exp_so3, log_so3, Pose};
+        use nalgebra::{DVector, Vector3};
+        let noise = crate::filter::NoiseModel::paper_sensor().inflated(5.0, 50.0);
+        let sigma = noise.pose;
+        let pose0 = Pose {
+            r: exp_so3(&Vector3::new(std::f64::consts::PI, 0.0, 0.0))
+                * exp_so3(&Vector3::new(0.0, 0.0, 0.3)),
+            t: Vector3::new(0.1, -0.05, 0.4),
+        };
+        let contacts = |wall_d: f64| {
+            let mut f = super::Nmskf::new(super::NmskfConfig::new(noise)).unwrap();
+            let pc = super::default_prior_cov(
+                EcKind::VertexFace,
+                &crate::filter::PriorConfig::default(),
+            );
+            let floor = [(0.2, 0.1), (-0.1, 0.2), (0.0, -0.2)];
+            for (x, y) in floor {
+                let p = pose0.inverse_transform(&Vector3::new(x, y, 0.0));
+                let x0 = DVector::from_vec(vec![p[0], p[1], p[2], 0.0, 0.0, 1.0, 0.0]);
+                f.add_contact(EcKind::VertexFace, &x0, &pc).unwrap();
+            }
+            let p = pose0.inverse_transform(&Vector3::new(0.5, 0.0, 0.1));
+            let x0 = DVector::from_vec(vec![p[0], p[1], p[2], 1.0, 0.0, 0.0, wall_d]);
+            f.add_contact(EcKind::VertexFace, &x0, &pc).unwrap();
+            f
+        };
+        let residuals = |f: &super::Nmskf, z: &Pose| -> Vec<f64> {
+            f.blocks()
+                .iter()
+                .map(|b| b.kind.model().pose_residual(&b.lin, z))
+                .collect()
+        };
+        let f = contacts(0.5);
+        let chol = sigma.cholesky().unwrap().l();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let mut checked = 0;
+        for _ in 0..25 {
+            // One standard deviation of the (inflated) pose noise per axis.
+            let xi = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let z = pose0.perturbed(&(chol * xi));
+            let r0 = residuals(&f, &z);
+            let (zp, proj) = super::project_pose(f.blocks(), &z, &sigma).expect("projected");
+            let r1 = residuals(&f, &zp);
+            let big = r0.iter().fold(0.0_f64, |m, r| m.max(r.abs()));
+            assert!(big > 1e-5, "the perturbation moves the contacts");
+            for (a, b) in r0.iter().zip(&r1) {
+                assert!(b.abs() < 1e-2 * big, "residual {a:e} → {b:e}");
+            }
+            let delta = {
+                let t = zp.t - z.t;
+                let th = log_so3(&(z.r.transpose() * zp.r));
+                Vector6::new(t[0], t[1], t[2], th[0], th[1], th[2])
+            };
+            let d = DMatrix::from_fn(4, 6, |i, j| {
+                let b = &f.blocks()[i];
+                b.kind.model().pose_jac_z(&b.lin, &z)[j]
+            });
+            // Σ⁻¹ δ in the row space of D: its residual after least squares on Dᵀ.
+            let w = sigma.try_inverse().unwrap() * delta;
+            let dt = d.transpose();
+            let coef =
+                (&d * &dt).try_inverse().unwrap() * (&d * DVector::from_column_slice(w.as_slice()));
+            let off = DVector::from_column_slice(w.as_slice()) - &dt * coef;
+            assert!(
+                off.norm() < 1e-6 * w.norm(),
+                "not the smallest correction: {off}"
+            );
+            let dp = &d * DMatrix::from_column_slice(6, 6, proj.as_slice());
+            assert!(dp.amax() < 1e-9 * d.amax(), "D P = {dp}");
+            assert!((proj * proj - proj).amax() < 1e-9, "P is not a projector");
+            checked += 1;
+        }
+        assert_eq!(checked, 25);
+        // The wall estimate 5 cm off: beyond the gate, its equation is left out.
+        let f = contacts(0.55);
+        let z = pose0.perturbed(&(chol * Vector6::new(0.5, -0.3, 0.2, 0.1, -0.4, 0.3)));
+        let r0 = residuals(&f, &z);
+        let (zp, _) = super::project_pose(f.blocks(), &z, &sigma).expect("the floor's");
+        let r1 = residuals(&f, &zp);
+        for i in 0..3 {
+            assert!(
+                r1[i].abs() < 1e-2 * r0[i].abs().max(1e-6),
+                "floor {i}: {} → {}",
+                r0[i],
+                r1[i]
+            );
+        }
+        assert!(
+            (r1[3] - r0[3]).abs() < 0.1 * r0[3].abs(),
+            "wall: {} → {}",
+            r0[3],
+            r1[3]
+        );
     }
 
     /// The compact accumulation of the pose information (all ECs of one kind) against
