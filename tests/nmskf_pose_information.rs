@@ -292,93 +292,103 @@ fn reported_covariance_follows_its_own_information() {
 /// the engine's estimate (the projection at ρ = 0.3); the plain pose information,
 /// which counts that scatter as excitation, would claim the tilt to ≈ 8° and not
 /// cover it.
+/// The wall's tilt in CF4 of `seed` (see the tests below), with the pose rows built at
+/// the measured pose or at its projection onto the contact manifold
+/// (`NmskfConfig::project_pose`): (the estimate's error, the reported standard
+/// deviation, the plain pose information's), in rad.
+fn wall_tilt(seed: u64, project_pose: bool) -> (f64, f64, f64) {
+    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
+    let sim = simulate(&scenario("cube_in_corner").expect("scenario"), seed).expect("simulate");
+    let seg = sim
+        .truth
+        .segments
+        .iter()
+        .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 4)
+        .cloned()
+        .expect("the f-f + v-f segment");
+    let mut cfg = NmskfConfig::new(va_noise());
+    cfg.friction = 0.18;
+    cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
+    cfg.track_pose_information = true;
+    cfg.project_pose = project_pose;
+    let mut f = Nmskf::new(cfg).expect("filter");
+    let face = |id: &str| sim.truth.face(id).expect("true face");
+    let vertex =
+        |id: &str| nalgebra::Vector3::from(sim.truth.vertex(id).expect("true vertex").position);
+    let floor = face(&seg.contacts[0].face);
+    let wall = face(&seg.contacts[3].face);
+    for c in &seg.contacts[..3] {
+        assert_eq!(c.face, floor.id);
+        let p = vertex(&c.vertex);
+        let x = DVector::from_row_slice(&[
+            p[0],
+            p[1],
+            p[2],
+            floor.normal[0],
+            floor.normal[1],
+            floor.normal[2],
+            floor.offset,
+        ]);
+        f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+    }
+    f.tie_faces(0, 1, 1e-4, 1e-4).expect("tie");
+    f.tie_faces(0, 2, 1e-4, 1e-4).expect("tie");
+    let up = nalgebra::Vector3::from(floor.normal);
+    let nw = nalgebra::Vector3::from(wall.normal);
+    let axis = nalgebra::Unit::new_normalize(up.cross(&nw));
+    let n0 = nalgebra::Rotation3::from_axis_angle(&axis, 20f64.to_radians()) * nw;
+    let first = &sim.samples[seg.start];
+    let p4 = vertex(&seg.contacts[3].vertex);
+    let d0 = n0.dot(&first.pose.transform(&p4));
+    let x = DVector::from_row_slice(&[p4[0], p4[1], p4[2], n0[0], n0[1], n0[2], d0]);
+    f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
+    for smp in &sim.samples[seg.start..=seg.end] {
+        f.update(smp).expect("update");
+    }
+    let post = f.posterior();
+    let kinds = [EcKind::VertexFace; 4];
+    let (lift, norm) = (CfLift::new(&kinds), Normalisation::new(&kinds));
+    // The floor ECs' faces are the first one's.
+    let ties = Equalities(
+        [1usize, 2]
+            .iter()
+            .flat_map(|&j| (3..7).map(move |r| (7 * j + r, r)))
+            .collect(),
+    );
+    let pcfg = ProjectionConfig::default();
+    let est = Information::from_posterior(&post)
+        .expect("information")
+        .discount_wrench(&post, 0.3)
+        .expect("ρ = 0.3");
+    let proj = project(&est, &lift, &norm, &[&ties], &post.lin, &pcfg).expect("projection");
+    let n = nalgebra::Vector3::new(proj.x[24], proj.x[25], proj.x[26]).normalize();
+    let err = n.dot(&nw).clamp(-1.0, 1.0).acos();
+    // The standard deviation of the wall's normal along the rotation about the line.
+    let u = axis.cross(&n).normalize();
+    let sd = |info: &Information| {
+        let c =
+            laplace_covariance(info, &lift, &norm, &[&ties], &proj.x, &pcfg).expect("covariance");
+        let mut v = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                v += u[i] * c[(24 + i, 24 + j)] * u[j];
+            }
+        }
+        v.sqrt()
+    };
+    let reported = sd(&Information::reported(&post, 0.0).expect("reported"));
+    let plain = sd(&Information::from_posterior(&post)
+        .expect("information")
+        .discount_wrench(&post, 0.0)
+        .expect("ρ = 0"));
+    (err, reported, plain)
+}
+
 #[test]
 fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
-    let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
     let mut checked = 0;
     for seed in 0..3 {
-        let sim = simulate(&scenario("cube_in_corner").expect("scenario"), seed).expect("simulate");
-        let seg = sim
-            .truth
-            .segments
-            .iter()
-            .find(|g| g.kind == SegmentKind::Contact && g.contacts.len() == 4)
-            .cloned()
-            .expect("the f-f + v-f segment");
-        let mut cfg = NmskfConfig::new(va_noise());
-        cfg.friction = 0.18;
-        cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
-        cfg.track_pose_information = true;
-        let mut f = Nmskf::new(cfg).expect("filter");
-        let face = |id: &str| sim.truth.face(id).expect("true face");
-        let vertex =
-            |id: &str| nalgebra::Vector3::from(sim.truth.vertex(id).expect("true vertex").position);
-        let floor = face(&seg.contacts[0].face);
-        let wall = face(&seg.contacts[3].face);
-        for c in &seg.contacts[..3] {
-            assert_eq!(c.face, floor.id);
-            let p = vertex(&c.vertex);
-            let x = DVector::from_row_slice(&[
-                p[0],
-                p[1],
-                p[2],
-                floor.normal[0],
-                floor.normal[1],
-                floor.normal[2],
-                floor.offset,
-            ]);
-            f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
-        }
-        f.tie_faces(0, 1, 1e-4, 1e-4).expect("tie");
-        f.tie_faces(0, 2, 1e-4, 1e-4).expect("tie");
-        let up = nalgebra::Vector3::from(floor.normal);
-        let nw = nalgebra::Vector3::from(wall.normal);
-        let axis = nalgebra::Unit::new_normalize(up.cross(&nw));
-        let n0 = nalgebra::Rotation3::from_axis_angle(&axis, 20f64.to_radians()) * nw;
-        let first = &sim.samples[seg.start];
-        let p4 = vertex(&seg.contacts[3].vertex);
-        let d0 = n0.dot(&first.pose.transform(&p4));
-        let x = DVector::from_row_slice(&[p4[0], p4[1], p4[2], n0[0], n0[1], n0[2], d0]);
-        f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
-        for smp in &sim.samples[seg.start..=seg.end] {
-            f.update(smp).expect("update");
-        }
-        let post = f.posterior();
-        let kinds = [EcKind::VertexFace; 4];
-        let (lift, norm) = (CfLift::new(&kinds), Normalisation::new(&kinds));
-        // The floor ECs' faces are the first one's.
-        let ties = Equalities(
-            [1usize, 2]
-                .iter()
-                .flat_map(|&j| (3..7).map(move |r| (7 * j + r, r)))
-                .collect(),
-        );
-        let pcfg = ProjectionConfig::default();
-        let est = Information::from_posterior(&post)
-            .expect("information")
-            .discount_wrench(&post, 0.3)
-            .expect("ρ = 0.3");
-        let proj = project(&est, &lift, &norm, &[&ties], &post.lin, &pcfg).expect("projection");
-        let n = nalgebra::Vector3::new(proj.x[24], proj.x[25], proj.x[26]).normalize();
-        let err = n.dot(&nw).clamp(-1.0, 1.0).acos();
-        // The standard deviation of the wall's normal along the rotation about the line.
-        let u = axis.cross(&n).normalize();
-        let sd = |info: &Information| {
-            let c = laplace_covariance(info, &lift, &norm, &[&ties], &proj.x, &pcfg)
-                .expect("covariance");
-            let mut v = 0.0;
-            for i in 0..3 {
-                for j in 0..3 {
-                    v += u[i] * c[(24 + i, 24 + j)] * u[j];
-                }
-            }
-            v.sqrt()
-        };
-        let reported = sd(&Information::reported(&post, 0.0).expect("reported"));
-        let plain = sd(&Information::from_posterior(&post)
-            .expect("information")
-            .discount_wrench(&post, 0.0)
-            .expect("ρ = 0"));
+        let (err, reported, plain) = wall_tilt(seed, false);
         assert!(
             err > 0.2,
             "seed {seed}: the data returned the tilt to {err:.3} rad of the truth"
@@ -390,6 +400,38 @@ fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
         assert!(
             plain < 0.2 && err > 2.0 * plain,
             "seed {seed}: plain pose information σ {plain:.3} rad, error {err:.3} rad"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+/// The same wall with the pose rows built at the measured pose projected onto the
+/// contact manifold (`NmskfConfig::project_pose`, `EngineConfig::project_pose`): on the
+/// manifold of the three floor contacts every point keeps its height, so the rows
+/// themselves no longer carry the scatter. The plain pose information, which claimed
+/// the tilt to ≈ 8° at the measured poses, now keeps it unknown as the geometry says
+/// (σ > 0.5 rad, against < 0.2 rad; measured 0.76–0.94 against 0.14), and the
+/// estimate, which the scatter carried from its start 20° off to 26–29° off, ends no
+/// further off than it started (measured 13.2°, 20.0° and 14.3°: the friction model's
+/// wrench moves it back towards the truth).
+#[test]
+fn on_the_contact_manifold_the_pose_noise_is_no_excitation() {
+    let mut checked = 0;
+    for seed in 0..3 {
+        let (err, reported, plain) = wall_tilt(seed, true);
+        let (err0, _, plain0) = wall_tilt(seed, false);
+        assert!(
+            plain > 0.5 && plain0 < 0.2,
+            "seed {seed}: plain pose information σ {plain:.3} rad projected, {plain0:.3} rad at the measured poses"
+        );
+        assert!(
+            reported > 0.5 && err < 2.0 * reported,
+            "seed {seed}: reported σ {reported:.3} rad for an error of {err:.3} rad"
+        );
+        assert!(
+            err < 20.5f64.to_radians() && err < err0,
+            "seed {seed}: the estimate ends {err:.3} rad off, {err0:.3} rad at the measured poses"
         );
         checked += 1;
     }
