@@ -5,11 +5,16 @@
 //!
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
-//! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]`: SEEDS seeds from
+//! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
+//! [--project-pose true|false] [--sign-update equality|moment] [--noise-times K]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
-//! and the simulator's friction coefficient instead of the scenario's (the engine keeps
-//! its own: with `0`, what remains wrong is not the friction model's). A true
+//! the simulator's friction coefficient instead of the scenario's (the engine keeps
+//! its own: with `0`, what remains wrong is not the friction model's), the pose rows
+//! on the contact manifold, the sign constraints' update, and K times the paper's
+//! sensor noise in the simulator, told to the engine. With the environment variable
+//! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
+//! Fig. 5 rows beyond χ²(1)'s 99 % point) are listed before the run's line. A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
 //! transient); a clean run finds every transition in time with no spurious change. The
@@ -67,6 +72,9 @@ fn main() {
     let mut cfg = EngineConfig::from_library(&lib);
     let mut only: Option<String> = None;
     let mut sim_friction: Option<f64> = None;
+    // `--noise-times K`: the simulator's sensor noise K times the paper's, told to the
+    // engine (`EngineConfig::sensor_noise`).
+    let mut noise_times: Option<f64> = None;
     for (flag, value) in &cfg_args {
         match flag.as_str() {
             "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
@@ -86,6 +94,15 @@ fn main() {
             "forced-wrench-test" => {
                 cfg.forced_wrench_test = value.parse().expect("--forced-wrench-test true|false")
             }
+            "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
+            "noise-times" => noise_times = Some(value.parse().expect("--noise-times K")),
+            "sign-update" => {
+                cfg.sign_update = match value.as_str() {
+                    "equality" => polyfeat::filter::nmskf::SignUpdate::Equality,
+                    "moment" => polyfeat::filter::nmskf::SignUpdate::MomentMatching,
+                    _ => panic!("--sign-update equality|moment"),
+                }
+            }
             "decide-after-transient" => {
                 cfg.decide_after_transient = match value.as_str() {
                     "never" | "false" => TransientDecision::Never,
@@ -101,7 +118,8 @@ fn main() {
             _ => panic!(
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
-                 --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false)"
+                 --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
+                 --project-pose true|false, --noise-times K, --sign-update equality|moment)"
             ),
         }
     }
@@ -129,6 +147,16 @@ fn main() {
             let mut sc = scenario(name).expect("built-in");
             if let Some(mu) = sim_friction {
                 sc = sc.with_friction(mu);
+            }
+            if let Some(k) = noise_times {
+                let n = polyfeat::sim::Noise {
+                    force: 0.1 * k,
+                    torque: 0.01 * k,
+                    position: 1e-4 * k,
+                    orientation: 5e-4 * k,
+                };
+                sc = sc.with_noise(n);
+                cfg.sensor_noise = n.model();
             }
             let sim = simulate(&sc, seed).expect("simulates");
             let t0 = Instant::now();
@@ -187,6 +215,7 @@ fn main() {
                 h1 += 1;
             }
             if name == "cube_in_corner" {
+                let mut outliers = Vec::new();
                 for r in fig5_rows(model, &sim.truth) {
                     let k = match fig5.iter().position(|e| e.0 == r.parameter) {
                         Some(k) => k,
@@ -199,7 +228,16 @@ fn main() {
                         fig5[k].1 += 1;
                         fig5[k].2 += usize::from(e < r.paper_error());
                         fig5[k].3.push((2.0 * e / s2).powi(2));
+                        if (2.0 * e / s2).powi(2) > 6.63 {
+                            outliers.push(format!("{} {:.1}", r.parameter, (2.0 * e / s2).powi(2)));
+                        }
                     }
+                }
+                if !outliers.is_empty() {
+                    println!(
+                        "    Fig. 5 rows beyond χ²(1)'s 99 %: {}",
+                        outliers.join(", ")
+                    );
                 }
             }
             let m = match_features(model, &sim.truth);
@@ -216,7 +254,14 @@ fn main() {
                     }
                 };
                 feats[k].errors.push(err);
-                feats[k].m2.push(mahalanobis2(&e, cov));
+                let m2 = mahalanobis2(&e, cov);
+                if std::env::var_os("OUTLIERS").is_some() && m2 > 7.81 {
+                    println!(
+                        "    {} outside its 95 % ellipsoid: Mahalanobis² {:.1}, error {:.2?}",
+                        feats[k].id, m2, err
+                    );
+                }
+                feats[k].m2.push(m2);
             };
             for (tf, ef) in &m.faces {
                 let (Some(t), Some(f)) = (
