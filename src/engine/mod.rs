@@ -149,6 +149,10 @@ pub struct EngineConfig {
     /// truth (`examples/snis_truth`), but the hypothesis selection was built on the
     /// equality and its decisions get worse (over 40 `cube_in_corner` seeds, with
     /// `dense_relinearisation = 60`: clean runs 35 → 22, the paper's counts 36 → 31).
+    /// With the pose rows on the contact manifold (see [`EngineConfig::project_pose`]
+    /// for its figures) moment matching gives the most honest covariances and the
+    /// fewest spurious CF changes at the library's rate, but at 50 Hz and at ten times
+    /// the paper's noise it does worse than the equality.
     pub sign_update: SignUpdate,
     /// Re-linearise the selected model after each of the first this many updates of a
     /// CF as well ([`relinearise_due_dense`]); 0 keeps the NMSKF's schedule
@@ -276,17 +280,24 @@ pub struct EngineConfig {
     /// manifold ([`NmskfConfig::project_pose`]), so that the pose noise is not counted
     /// as excitation where the contacts pin the pose. Off by default. Measured in
     /// session 24 over 600 runs (`pipeline_seeds -- 40 FIRST --project-pose true`,
-    /// FIRST = 0, 100, 200; against off): transitions within 6 samples after their
-    /// transients 2624 of 2760 against 2604, clean runs 481 either way, spurious CF
-    /// changes 60 against 90 (the cube 1 against 15, the prism 2 against 22, contact
-    /// loss 2 against 10; but the rotated grasp 51 against 41, `tilted_box` 4 against
-    /// 2); the vertices along edges and in faces far nearer their truth. What keeps it
-    /// off: the pipeline bench's run takes 40 % longer (0.68 s against 0.48 s, best of
-    /// 7 alternating; the IEKF projections take 19 Gauss–Newton iterations on average
-    /// instead of 14, over 13 % more projections), and the cube's wall, whose tilt no
-    /// motion of CF4 excites, is no longer held near its start by the scatter of the
-    /// measured poses: over seeds 0–19 12.6° off in the median instead of 4.3°, c2's
-    /// mean (error/σ)² 14.8 instead of 1.92.
+    /// FIRST = 0, 100, 200; the default's figures: 2604 of 2760 transitions within 6
+    /// samples after their transients, 481 clean runs, 90 spurious CF changes): 2624,
+    /// 481 and 60 (the cube 1 spurious change against 15, the prism 2 against 22, but
+    /// the rotated grasp 51 against 41); with the projection's geodesic acceleration
+    /// as well (`--acceleration 0`) 2630, 476, 61; with moment-matched sign
+    /// constraints ([`EngineConfig::sign_update`], `--sign-update moment`) 2602, 467,
+    /// 20; with both 2614, 472, 21. The features matched over seeds 0–39 and 100–139
+    /// are covered by their 95 % ellipsoids on 90, 88, 92 and 91 % of the runs (91 %
+    /// by default). Why none is the default: the projection alone makes the pipeline
+    /// bench's run 40 % slower (0.68 s against 0.48 s, best of 7; the IEKF crawls to
+    /// its iteration cap on 25 % of the projections instead of 15 %; the acceleration
+    /// brings it to 0.31–0.32 s); the cube's wall, whose tilt no motion of CF4
+    /// excites, is no longer held near its start by the scatter of the measured poses
+    /// and ends 13–29° off in the median over seeds 0–39 and 100–139 (7–13° by
+    /// default); with the acceleration and the equality one cube run (seed 0) ends
+    /// with every feature off and confidently so (the floor's Mahalanobis² 253); with
+    /// moment matching the paper's counts at 50 Hz (`tests/engine_rate.rs`) come out on
+    /// 5–6 of 8 runs. See the README (*The pose rows on the contact manifold*).
     pub project_pose: bool,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
