@@ -1,7 +1,8 @@
 //! The whole pipeline (`engine::run`, every hypothesis test included) on the simulated
 //! `cube_in_corner` demonstration (≈ 4300 samples at 10 Hz).
 //! Target (issue 4): under 0.43 s, i.e. at least 1000× faster than real time. Also the
-//! same run with the IEKF projection's geodesic acceleration, and the simulator alone.
+//! same run with the IEKF projection's geodesic acceleration, with the pose rows on the
+//! contact manifold (alone and with the acceleration), and the simulator alone.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use polyfeat::compile::load_library_source;
@@ -43,6 +44,28 @@ fn pipeline(c: &mut Criterion) {
             black_box(out.model.segments.len())
         })
     });
+    // The pose rows on the contact manifold (`EngineConfig::project_pose`, off by
+    // default), alone and with the acceleration (README, *The pose rows on the contact
+    // manifold*).
+    let projected = EngineConfig {
+        project_pose: true,
+        ..cfg
+    };
+    let projected_accelerated = EngineConfig {
+        project_pose: true,
+        ..accelerated
+    };
+    for (name, c) in [
+        ("projected", &projected),
+        ("projected_accelerated", &projected_accelerated),
+    ] {
+        g.bench_function(format!("cube_in_corner_{n}_samples_{name}"), |b| {
+            b.iter(|| {
+                let out = run(&lib, c, black_box(&sim.samples), &mut |_| {}).expect("runs");
+                black_box(out.model.segments.len())
+            })
+        });
+    }
     g.finish();
 }
 
