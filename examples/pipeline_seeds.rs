@@ -6,13 +6,15 @@
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
-//! [--project-pose true|false] [--sign-update equality|moment] [--noise-times K]`: SEEDS seeds from
+//! [--project-pose true|false] [--sign-update equality|moment] [--noise-times K]
+//! [--rate HZ]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! the simulator's friction coefficient instead of the scenario's (the engine keeps
 //! its own: with `0`, what remains wrong is not the friction model's), the pose rows
 //! on the contact manifold, the sign constraints' update, and K times the paper's
-//! sensor noise in the simulator, told to the engine. With the environment variable
+//! sensor noise in the simulator, told to the engine, and the scenario resampled to
+//! another rate (the engine folds its settings back). With the environment variable
 //! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
 //! Fig. 5 rows beyond χ²(1)'s 99 % point) are listed before the run's line. A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
@@ -75,6 +77,8 @@ fn main() {
     // `--noise-times K`: the simulator's sensor noise K times the paper's, told to the
     // engine (`EngineConfig::sensor_noise`).
     let mut noise_times: Option<f64> = None;
+    // `--rate HZ`: the scenario resampled to HZ (`Scenario::at_rate`).
+    let mut rate: Option<f64> = None;
     for (flag, value) in &cfg_args {
         match flag.as_str() {
             "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
@@ -96,6 +100,7 @@ fn main() {
             }
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
             "noise-times" => noise_times = Some(value.parse().expect("--noise-times K")),
+            "rate" => rate = Some(value.parse().expect("--rate HZ")),
             "sign-update" => {
                 cfg.sign_update = match value.as_str() {
                     "equality" => polyfeat::filter::nmskf::SignUpdate::Equality,
@@ -119,7 +124,7 @@ fn main() {
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
-                 --project-pose true|false, --noise-times K, --sign-update equality|moment)"
+                 --project-pose true|false, --noise-times K, --sign-update equality|moment, --rate HZ)"
             ),
         }
     }
@@ -147,6 +152,9 @@ fn main() {
             let mut sc = scenario(name).expect("built-in");
             if let Some(mu) = sim_friction {
                 sc = sc.with_friction(mu);
+            }
+            if let Some(r) = rate {
+                sc = sc.at_rate(r).expect("--rate HZ: a positive rate");
             }
             if let Some(k) = noise_times {
                 let n = polyfeat::sim::Noise {
