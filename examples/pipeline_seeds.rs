@@ -128,6 +128,19 @@ fn main() {
             ),
         }
     }
+    // K times the paper's sensor (`Noise::default`), told to the engine once.
+    let told_noise = noise_times.map(|k| {
+        let p = polyfeat::sim::Noise::default();
+        polyfeat::sim::Noise {
+            force: p.force * k,
+            torque: p.torque * k,
+            position: p.position * k,
+            orientation: p.orientation * k,
+        }
+    });
+    if let Some(n) = told_noise {
+        cfg.sensor_noise = n.model();
+    }
     for name in [
         "contact_loss",
         "cube_in_corner",
@@ -156,15 +169,8 @@ fn main() {
             if let Some(r) = rate {
                 sc = sc.at_rate(r).expect("--rate HZ: a positive rate");
             }
-            if let Some(k) = noise_times {
-                let n = polyfeat::sim::Noise {
-                    force: 0.1 * k,
-                    torque: 0.01 * k,
-                    position: 1e-4 * k,
-                    orientation: 5e-4 * k,
-                };
+            if let Some(n) = told_noise {
                 sc = sc.with_noise(n);
-                cfg.sensor_noise = n.model();
             }
             let sim = simulate(&sc, seed).expect("simulates");
             let t0 = Instant::now();
