@@ -292,11 +292,22 @@ fn reported_covariance_follows_its_own_information() {
 /// the engine's estimate (the projection at ρ = 0.3); the plain pose information,
 /// which counts that scatter as excitation, would claim the tilt to ≈ 8° and not
 /// cover it.
-/// The wall's tilt in CF4 of `seed` (see the tests below), with the pose rows built at
-/// the measured pose or at its projection onto the contact manifold
-/// (`NmskfConfig::project_pose`): (the estimate's error, the reported standard
-/// deviation, the plain pose information's), in rad.
-fn wall_tilt(seed: u64, project_pose: bool) -> (f64, f64, f64) {
+/// Where the NMSKF builds its pose rows in [`wall_tilt`].
+#[derive(Clone, Copy)]
+enum Rows {
+    /// At each sample's measured pose.
+    Measured,
+    /// At its projection onto the contact manifold (`NmskfConfig::project_pose`).
+    Projected,
+    /// The mean of the measured poses' rows over a window of this half-width
+    /// (`NmskfConfig::pose_row_window`, the samples ahead taken within the segment).
+    Window(usize),
+}
+
+/// The wall's tilt in CF4 of `seed` (see the tests below), with the pose rows built as
+/// `rows` says: (the estimate's error, the reported standard deviation, the plain pose
+/// information's), in rad.
+fn wall_tilt(seed: u64, rows: Rows) -> (f64, f64, f64) {
     let pc = default_prior_cov(EcKind::VertexFace, &PriorConfig::default());
     let sim = simulate(&scenario("cube_in_corner").expect("scenario"), seed).expect("simulate");
     let seg = sim
@@ -310,7 +321,10 @@ fn wall_tilt(seed: u64, project_pose: bool) -> (f64, f64, f64) {
     cfg.friction = 0.18;
     cfg.sliding_pose_noise = Some(NoiseModel::paper_sensor().pose);
     cfg.track_pose_information = true;
-    cfg.project_pose = project_pose;
+    cfg.project_pose = matches!(rows, Rows::Projected);
+    if let Rows::Window(h) = rows {
+        cfg.pose_row_window = h;
+    }
     let mut f = Nmskf::new(cfg).expect("filter");
     let face = |id: &str| sim.truth.face(id).expect("true face");
     let vertex =
@@ -342,8 +356,9 @@ fn wall_tilt(seed: u64, project_pose: bool) -> (f64, f64, f64) {
     let d0 = n0.dot(&first.pose.transform(&p4));
     let x = DVector::from_row_slice(&[p4[0], p4[1], p4[2], n0[0], n0[1], n0[2], d0]);
     f.add_contact(EcKind::VertexFace, &x, &pc).expect("contact");
-    for smp in &sim.samples[seg.start..=seg.end] {
-        f.update(smp).expect("update");
+    for k in seg.start..=seg.end {
+        f.update_ahead(&sim.samples[k], &sim.samples[k + 1..=seg.end])
+            .expect("update");
     }
     let post = f.posterior();
     let kinds = [EcKind::VertexFace; 4];
@@ -388,7 +403,7 @@ fn wall_tilt(seed: u64, project_pose: bool) -> (f64, f64, f64) {
 fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
     let mut checked = 0;
     for seed in 0..3 {
-        let (err, reported, plain) = wall_tilt(seed, false);
+        let (err, reported, plain) = wall_tilt(seed, Rows::Measured);
         assert!(
             err > 0.2,
             "seed {seed}: the data returned the tilt to {err:.3} rad of the truth"
@@ -419,8 +434,8 @@ fn the_walls_tilt_about_its_contact_line_is_reported_unknown() {
 fn on_the_contact_manifold_the_pose_noise_is_no_excitation() {
     let mut checked = 0;
     for seed in 0..3 {
-        let (err, reported, plain) = wall_tilt(seed, true);
-        let (err0, _, plain0) = wall_tilt(seed, false);
+        let (err, reported, plain) = wall_tilt(seed, Rows::Projected);
+        let (err0, _, plain0) = wall_tilt(seed, Rows::Measured);
         assert!(
             plain > 0.5 && plain0 < 0.2,
             "seed {seed}: plain pose information σ {plain:.3} rad projected, {plain0:.3} rad at the measured poses"
@@ -431,6 +446,39 @@ fn on_the_contact_manifold_the_pose_noise_is_no_excitation() {
         );
         assert!(
             err < 20.5f64.to_radians() && err < err0,
+            "seed {seed}: the estimate ends {err:.3} rad off, {err0:.3} rad at the measured poses"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+/// The same wall with the pose rows averaged over a window of 2 samples either side
+/// (`NmskfConfig::pose_row_window`, `EngineConfig::pose_row_window`'s default): the
+/// mean of five rows carries a fifth of the measured poses' scatter (the simulator's
+/// pose noise is white), and the true rows, all on the contact, average to a row on
+/// it. So the plain pose information's claim on the tilt, which is that scatter, falls
+/// to about a fifth: its σ grows by about √5 ≈ 2.24 (at least 1.8 here; measured
+/// 2.0–2.1 on seeds 0–2, the motion's own share of it unchanged), the reported σ still
+/// keeps the tilt unknown and covers the error, and the estimate, carried by the
+/// scatter from its start 20° off to 20–28° off at the measured poses, ends nearer the
+/// truth than there (measured 14–22°).
+#[test]
+fn averaged_over_a_window_the_pose_noise_is_less_excitation() {
+    let mut checked = 0;
+    for seed in 0..3 {
+        let (err, reported, plain) = wall_tilt(seed, Rows::Window(2));
+        let (err0, _, plain0) = wall_tilt(seed, Rows::Measured);
+        assert!(
+            plain > 1.8 * plain0,
+            "seed {seed}: plain pose information σ {plain:.3} rad averaged, {plain0:.3} rad at the measured poses"
+        );
+        assert!(
+            reported > 0.5 && err < 2.0 * reported,
+            "seed {seed}: reported σ {reported:.3} rad for an error of {err:.3} rad"
+        );
+        assert!(
+            err < err0,
             "seed {seed}: the estimate ends {err:.3} rad off, {err0:.3} rad at the measured poses"
         );
         checked += 1;

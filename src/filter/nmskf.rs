@@ -202,6 +202,29 @@ pub struct NmskfConfig {
     /// simulator's truth on 86 % of the features matched over 400 runs of the five
     /// built-in scenarios, against 90 % this way and 91 % without the projection.)
     pub project_pose: bool,
+    /// Half-width `h` (samples) of the window over which the pose rows are averaged:
+    /// the rows `H` of a sample are the mean of the rows `H(z_j)` built at the measured
+    /// poses of the `h` samples before it and the `h` after it and its own (with
+    /// [`Nmskf::update_ahead`]; `0`, or a plain [`Nmskf::update`], builds them at the
+    /// sample's pose alone, eqs. 2 and 15–18). The innovation stays the equation at the
+    /// sample's own pose, and the rows' noise `D Σ_pose Dᵀ` is unchanged.
+    ///
+    /// The rows are the pose itself (errors in the variables): the pose noise enters `H`
+    /// and, in a direction the motion does not excite, the scatter of the measured
+    /// poses counts as excitation and biases the estimate (attenuation; the wall's
+    /// tilt about the line a contact slides on, a vertex along an edge that stays on
+    /// its face). The mean of `2h + 1` rows carries `1/(2h + 1)` of that scatter (white
+    /// pose noise), where the true rows agree: each satisfies the contact equation at
+    /// the true state, linear in the lift, so their mean does too, exactly, wherever the
+    /// same contacts hold over the window. A window therefore only reaches back to the
+    /// last change of the EC set ([`Nmskf::add_contact`], [`Nmskf::remove_contact`]),
+    /// takes its neighbours in pairs, one before and one after, about as far in time
+    /// (a pair across a gap, such as a transient during which no update was made, ends
+    /// it) and is shorter where either side runs out. The scatter's share of the pose
+    /// information ([`LiftedPosterior::pose_noise_information`]) is still computed for
+    /// rows at the measured pose: conservative for white noise, right for noise that
+    /// does not average out over the window. Ignored with [`NmskfConfig::project_pose`].
+    pub pose_row_window: usize,
 }
 
 /// The friction of a contact whose sliding direction is not known.
@@ -275,6 +298,7 @@ impl NmskfConfig {
             friction_load_cap: false,
             track_pose_information: false,
             project_pose: false,
+            pose_row_window: 0,
         }
     }
 }
@@ -716,6 +740,10 @@ pub struct Nmskf {
     /// Recent measured poses `(t, pose)`, newest last: the sliding directions of the
     /// contact points for the friction model.
     history: std::collections::VecDeque<(f64, Pose)>,
+    /// The poses whose rows are averaged with the sample's (`pose_row_window`).
+    window: Vec<Pose>,
+    /// Updates since the EC set last changed.
+    since_change: usize,
     /// Online friction estimate: `Σ vᵀv` and `Σ vᵀv μ_k` over the samples used.
     mu_stats: (f64, f64, usize),
     /// The inverses of the priors, shared by the posteriors until the prior changes.
@@ -725,6 +753,8 @@ pub struct Nmskf {
 
 /// How many past poses are kept for the sliding directions.
 const HISTORY: usize = 8;
+/// The largest lift of any EC kind (e-e: 75), for the pose-row buffers.
+const MAX_LIFT: usize = 80;
 
 /// How many of the samples after the current one [`Nmskf::update_ahead`] reads: as
 /// many as the history keeps before it.
@@ -915,6 +945,8 @@ impl Nmskf {
             pose_noise_info: PoseAcc::Dense(DMatrix::zeros(0, 0)),
             log_evidence: 0.0,
             history: std::collections::VecDeque::with_capacity(HISTORY),
+            window: Vec::new(),
+            since_change: 0,
             mu_stats: (0.0, 0.0, 0),
             prior_inverses: PriorInverses::default(),
             scratch: Scratch::default(),
@@ -991,6 +1023,7 @@ impl Nmskf {
         prior_x: &DVector<f64>,
         prior_px: &DMatrix<f64>,
     ) -> Result<(), FilterError> {
+        self.since_change = 0;
         self.prior_inverses = PriorInverses::default();
         let model = kind.model();
         let np = model.n_params();
@@ -1056,6 +1089,7 @@ impl Nmskf {
 
     /// Remove EC `i` (contact loss, II-E): its block is marginalised out.
     pub fn remove_contact(&mut self, i: usize) {
+        self.since_change = 0;
         if i >= self.blocks.len() {
             return;
         }
@@ -1222,7 +1256,9 @@ impl Nmskf {
         let mut slides = std::mem::take(&mut self.scratch.slides);
         self.slides_into(sample, ahead, mu_f, &mut slides);
         self.scratch.slides = slides;
+        self.fill_window(sample, ahead);
         let stepped = self.step(sample, mu_f);
+        self.since_change += 1;
         if let Ok(Some(Tested {
             mu_sample: Some((vv, yv)),
             ..
@@ -1242,6 +1278,27 @@ impl Nmskf {
                 self.log_evidence += t.log_lik;
                 Ok(self.info(sample, t))
             }
+        }
+    }
+
+    /// The neighbours whose pose rows are averaged with `sample`'s
+    /// ([`NmskfConfig::pose_row_window`]): pairs of the poses updated before it with the
+    /// current EC set and of those of `ahead`, the two of a pair about as far from the
+    /// sample in time (within half the later one's distance); the first pair that is
+    /// missing or lopsided ends the window.
+    fn fill_window(&mut self, sample: &Sample, ahead: &[Sample]) {
+        self.window.clear();
+        let h = self.cfg.pose_row_window.min(self.since_change);
+        for (i, a) in ahead.iter().take(h).enumerate() {
+            let Some((tp, pp)) = self.history.iter().rev().nth(i) else {
+                break;
+            };
+            let (before, after) = (sample.t - tp, a.t - sample.t);
+            if !(before > 0.0 && after > 0.0 && (before - after).abs() <= 0.5 * after) {
+                break;
+            }
+            self.window.push(*pp);
+            self.window.push(a.pose);
         }
     }
 
@@ -1405,6 +1462,7 @@ impl Nmskf {
             pose_eta,
             pose_noise_info,
             scratch: sc,
+            window,
             ..
         } = self;
         let k = blocks.len();
@@ -1587,6 +1645,20 @@ impl Nmskf {
             sc.e0[i] = val;
             if projected.is_some() {
                 model.pose_row(row_pose, row);
+            } else if !window.is_empty() {
+                // The mean of the rows over the window (`pose_row_window`).
+                let mut tmp = [0.0; MAX_LIFT];
+                let tmp = &mut tmp[..nl];
+                for q in window.iter() {
+                    model.pose_row(q, tmp);
+                    for (r, t) in row.iter_mut().zip(tmp.iter()) {
+                        *r += t;
+                    }
+                }
+                let c = 1.0 / (window.len() + 1) as f64;
+                for r in row.iter_mut() {
+                    *r *= c;
+                }
             }
             sc.span.push((b.offset, b.offset + nl));
             let dz = model.pose_jac_z(&b.lin, &sample.pose);
@@ -3836,5 +3908,98 @@ mod tests {
         assert!((a - b).abs() < 1e-8 * a, "{a} vs {b}");
         let far = inverse_mills(-1e3);
         assert!((far - 1e3).abs() < 1e-2, "{far}");
+    }
+
+    /// The pose rows' window (`pose_row_window`) against its definition: pairs of the
+    /// poses before and after the sample, the nearest first; none before `h` updates
+    /// with the current EC set (after `add_contact` and `remove_contact` it starts
+    /// again); a lopsided pair (a gap in time, as a transient leaves) ends it; a
+    /// plain `update` (nothing ahead) has none. And the rows it builds: the filter
+    /// with the window, fed noiseless poses of a vertex sliding on its face, has every
+    /// averaged row on the true lift (the innovation of a noiseless sample is zero at
+    /// the truth whatever the rows), so its update is the same as without the window
+    /// up to the rows' gain: both keep the truth exactly.
+    #[test]
+    fn the_pose_row_window_pairs_neighbours_within_one_ec_set() {
+        use crate::geometry::{exp_so3, Pose, Sample};
+        use nalgebra::{DVector, Vector3, Vector6};
+        let noise = crate::filter::NoiseModel::paper_sensor().inflated(5.0, 50.0);
+        let mut cfg = super::NmskfConfig::new(noise);
+        cfg.pose_row_window = 2;
+        // The wrenches below carry no friction.
+        cfg.friction = 0.0;
+        cfg.estimate_friction = false;
+        let pc =
+            super::default_prior_cov(EcKind::VertexFace, &crate::filter::PriorConfig::default());
+        // A vertex at p (in {g}) on the floor z = 0 (normal +z), the gripper turning and
+        // sliding so that it stays there; a 10 N push along the normal.
+        let p = Vector3::new(0.05, -0.02, 0.3);
+        let sample = |k: usize, t: f64| {
+            let r = exp_so3(&Vector3::new(std::f64::consts::PI, 0.0, 0.0))
+                * exp_so3(&Vector3::new(
+                    0.02 * k as f64,
+                    -0.01 * k as f64,
+                    0.05 * k as f64,
+                ));
+            let on = Vector3::new(0.01 * k as f64, 0.003 * k as f64, 0.0);
+            let t_w = on - r * p;
+            let f_g = r.transpose() * Vector3::new(0.0, 0.0, 10.0);
+            let m_g = p.cross(&f_g);
+            Sample {
+                t,
+                pose: Pose { r, t: t_w },
+                wrench: Vector6::new(f_g[0], f_g[1], f_g[2], m_g[0], m_g[1], m_g[2]),
+            }
+        };
+        let s: Vec<Sample> = (0..12).map(|k| sample(k, 0.1 * k as f64)).collect();
+        let truth = DVector::from_vec(vec![p[0], p[1], p[2], 0.0, 0.0, 1.0, 0.0]);
+        let mut f = super::Nmskf::new(cfg).unwrap();
+        f.add_contact(EcKind::VertexFace, &truth, &pc).unwrap();
+        let mut plain = f.clone();
+        plain.cfg.pose_row_window = 0;
+        let mut sizes = Vec::new();
+        for k in 0..6 {
+            f.fill_window(&s[k], &s[k + 1..]);
+            sizes.push(f.window.len());
+            if k == 4 {
+                // The nearest pair first: samples 3 and 5, then 2 and 6.
+                let ts: Vec<Vector3<f64>> = f.window.iter().map(|q| q.t).collect();
+                let want = [&s[3], &s[5], &s[2], &s[6]].map(|q| q.pose.t);
+                assert_eq!(ts, want.to_vec());
+            }
+            f.update_ahead(&s[k], &s[k + 1..]).unwrap();
+            plain.update(&s[k]).unwrap();
+        }
+        assert_eq!(sizes, [0, 2, 4, 4, 4, 4]);
+        // Noiseless, on the contact: both keep the truth (the lift of the truth).
+        for g in [&f, &plain] {
+            let post = g.posterior();
+            let mut lifted = vec![0.0; 13];
+            EcKind::VertexFace
+                .model()
+                .lift(truth.as_slice(), &mut lifted);
+            for (a, b) in post.mu.iter().zip(lifted.iter()) {
+                assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+            }
+        }
+        // Nothing ahead: no window.
+        f.fill_window(&s[6], &[]);
+        assert!(f.window.is_empty());
+        // A new EC set starts the window again.
+        let mut g = f.clone();
+        g.add_contact(EcKind::VertexFace, &truth, &pc).unwrap();
+        g.fill_window(&s[6], &s[7..]);
+        assert!(g.window.is_empty());
+        let mut g = f.clone();
+        g.remove_contact(0);
+        g.fill_window(&s[6], &s[7..]);
+        assert!(g.window.is_empty());
+        // A gap: the sample after a transient of 2 s, its predecessor 2 s back.
+        let late = sample(6, 2.5);
+        let ahead: Vec<Sample> = (7..10)
+            .map(|k| sample(k, 2.5 + 0.1 * (k - 6) as f64))
+            .collect();
+        f.fill_window(&late, &ahead);
+        assert!(f.window.is_empty());
     }
 }
