@@ -6,13 +6,14 @@
 //! `cargo run --release --example pipeline_seeds [-- SEEDS [FIRST]] [--dense N]
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
-//! [--project-pose true|false] [--sign-update equality|moment] [--noise-times K]
-//! [--rate HZ]`: SEEDS seeds from
+//! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
+//! [--noise-times K] [--rate HZ]`: SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! the simulator's friction coefficient instead of the scenario's (the engine keeps
 //! its own: with `0`, what remains wrong is not the friction model's), the pose rows
-//! on the contact manifold, the sign constraints' update, and K times the paper's
+//! on the contact manifold, the half-width of the pose rows' window, the sign
+//! constraints' update, and K times the paper's
 //! sensor noise in the simulator, told to the engine, and the scenario resampled to
 //! another rate (the engine folds its settings back). With the environment variable
 //! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
@@ -99,6 +100,9 @@ fn main() {
                 cfg.forced_wrench_test = value.parse().expect("--forced-wrench-test true|false")
             }
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
+            "pose-row-window" => {
+                cfg.pose_row_window = value.parse().expect("--pose-row-window H")
+            }
             "noise-times" => noise_times = Some(value.parse().expect("--noise-times K")),
             "rate" => rate = Some(value.parse().expect("--rate HZ")),
             "sign-update" => {
@@ -124,7 +128,8 @@ fn main() {
                 "unknown option --{flag} (--dense N, --acceleration K|none, --scenario NAME, \
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
-                 --project-pose true|false, --noise-times K, --sign-update equality|moment, --rate HZ)"
+                 --project-pose true|false, --pose-row-window H, --noise-times K, \
+                 --sign-update equality|moment, --rate HZ)"
             ),
         }
     }

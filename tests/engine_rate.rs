@@ -139,8 +139,9 @@ fn a_faster_demonstration_is_recognised_as_at_the_papers_rate() {
 }
 
 /// The reported uncertainty does not shrink with the rate either: the contact-loss
-/// scenario (the same motion) at 10 and at 100 Hz reports f1 and v1 with standard
-/// deviations within a factor 1.6 of each other on every axis (measured 0.73–1.01),
+/// scenario (the same motion) at 10 and at 100 Hz reports f1 (its normal across
+/// itself, in two directions, and its offset) and v1 with standard deviations within a
+/// factor 1.6 of each other on every axis (measured 0.73–1.01),
 /// where ten times the samples counted in full would make them √10 ≈ 3.2 times
 /// smaller; and at 100 Hz the errors stay inside the reported 3σ.
 #[test]
@@ -169,13 +170,25 @@ fn the_reported_uncertainty_is_that_of_the_reference_rate() {
         let tv = sim.truth.vertex("v1").unwrap();
         let mut sds = Vec::new();
         let mut z = Vec::new();
-        for i in 0..4 {
-            let s = f.covariance[i][i].sqrt();
-            let truth = if i < 3 { tf.normal[i] } else { tf.offset };
-            let est = if i < 3 { f.normal[i] } else { f.offset };
-            sds.push(s);
-            z.push((est - truth).abs() / s);
+        // The normal's two tangent directions (its component along itself is second
+        // order: a unit normal moves only across itself), then the offset.
+        let n = nalgebra::Vector3::from(f.normal);
+        let t1 = polyfeat::geometry::any_perp(&n);
+        let t2 = n.cross(&t1);
+        let dn = n - nalgebra::Vector3::from(tf.normal);
+        for t in [t1, t2] {
+            let mut v = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    v += t[i] * f.covariance[i][j] * t[j];
+                }
+            }
+            sds.push(v.sqrt());
+            z.push(dn.dot(&t).abs() / v.sqrt());
         }
+        let s = f.covariance[3][3].sqrt();
+        sds.push(s);
+        z.push((f.offset - tf.offset).abs() / s);
         for i in 0..3 {
             let s = v.covariance[i][i].sqrt();
             sds.push(s);
@@ -185,7 +198,7 @@ fn the_reported_uncertainty_is_that_of_the_reference_rate() {
     };
     let (slow, _) = sd(10.0);
     let (fast, z) = sd(100.0);
-    assert_eq!(slow.len(), 7);
+    assert_eq!(slow.len(), 6);
     for (i, (a, b)) in slow.iter().zip(&fast).enumerate() {
         let r = b / a;
         assert!((1.0 / 1.6..=1.6).contains(&r), "parameter {i}: σ ratio {r}");

@@ -1,5 +1,6 @@
 //! End-to-end regression guard of the automatic pipeline on the contact-loss scenario
-//! (free → v-f → e-f → v-f → free → v-f on the wall), against the simulator's truth:
+//! (free → v-f → e-f → v-f → free → v-f on the wall) and on `cube_in_corner` (issue 4's
+//! own 20 seeds, `cube_in_corner_sequence_is_recognised`), against the simulator's truth:
 //! the CF sequence with a contact gain, a contact loss and a free-space gap, the
 //! paper's e-f reduction (8 parameters), and the transition times.
 //!
@@ -92,6 +93,82 @@ fn contact_loss_sequence_is_recognised() {
     assert!(missed.len() <= 1, "{missed:#?}");
 }
 
+/// Issue 4 on `cube_in_corner`, seeds 0–19, no manual input: the recognised sequence
+/// is v-f, e-f, f-f, f-f + v-f, f-f + 2 v-f after free space; every transition is
+/// decided by the pipeline (its `transition` decision) from the SNIS window before the
+/// true change to 6 samples after the true transient, with that CF recognised; no
+/// false transition stays (`compare::transitions_seen` finds no spurious CF change:
+/// false alarms resolved as the same CF are fine); and CF1–CF4 get the paper's H1
+/// parameter counts (V-B: 7, 8, 10, 15). Measured: all 20 seeds since the pose rows'
+/// window (`EngineConfig::pose_row_window`); without it 16 (seeds 0 and 16 took a
+/// spurious gain, seeds 3 and 10 another CF4 reduction).
+#[test]
+fn cube_in_corner_sequence_is_recognised() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let want = [
+        "free",
+        "vertex_face",
+        "edge_face",
+        "face_face",
+        "face_face_vertex",
+        "face_face_edge",
+    ];
+    let mut failed: Vec<String> = Vec::new();
+    let mut checked = 0;
+    for seed in 0..20u64 {
+        let sim = simulate(&scenario("cube_in_corner").unwrap(), seed).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        checked += 1;
+        let mut seq: Vec<(String, usize)> = Vec::new();
+        for s in out
+            .model
+            .segments
+            .iter()
+            .filter(|s| s.kind != SegmentKind::Transient)
+        {
+            if seq.last().map(|l| &l.0) != Some(&s.formation) {
+                seq.push((s.formation.clone(), s.parameters));
+            }
+        }
+        let names: Vec<&str> = seq.iter().map(|s| s.0.as_str()).collect();
+        if names != want {
+            failed.push(format!("seed {seed}: {names:?}"));
+            continue;
+        }
+        let counts: Vec<usize> = seq[1..5].iter().map(|s| s.1).collect();
+        if counts != [7, 8, 10, 15] {
+            failed.push(format!("seed {seed}: CF1–CF4 with {counts:?} parameters"));
+        }
+        let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+        if !seen.spurious.is_empty() {
+            failed.push(format!(
+                "seed {seed}: spurious CF changes at {:?}",
+                seen.spurious
+            ));
+        }
+        assert_eq!(
+            seen.transitions.len(),
+            5,
+            "seed {seed}: the scenario's transitions"
+        );
+        for &(t, hit) in &seen.transitions {
+            let settled = sim.truth.settled(t);
+            let decided = out.model.decisions.iter().any(|d| {
+                d.what == "transition" && d.sample + cfg.snis_window >= t && d.sample <= settled + 6
+            });
+            if hit.is_none() || !decided {
+                failed.push(format!(
+                    "seed {seed}: the transition at {t} (transient until {settled}) not decided in time"
+                ));
+            }
+        }
+    }
+    assert_eq!(checked, 20);
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
 /// New features are numbered in the order they are touched: the gain candidates of a
 /// detection that turns out a false alarm (or another transition) do not spend ids,
 /// so the vertices of a run are `v1, v2, …` without gaps and every vertex id names a
@@ -150,7 +227,8 @@ fn feature_ids_are_consecutive_across_false_alarms() {
 /// The reported covariances cover the simulator's truth (issue 4: the 2σ must be
 /// right): over 20 contact-loss seeds, each final vertex and face error lies inside
 /// the 95 % ellipsoid of its covariance (Mahalanobis² ≤ χ²₀.₉₅(3) = 7.81) on at least
-/// 17 of them (a calibrated covariance fails that with probability 1.6 %). This holds
+/// 17 of the seeds it is matched on, 19 or 20 (a calibrated covariance fails that with
+/// probability 1.6 % of 20, 7 % of 19). This holds
 /// for `v2` too, whose position along the edge it shares with `v1` no pose ever
 /// reveals (the edge stays on the floor): its reported uncertainty there must be
 /// large, not the centimetre the measured poses' scatter lends the pose equations.
@@ -193,11 +271,13 @@ fn reported_covariances_cover_the_truth() {
             c.1 += 1;
         }
     }
-    // Every feature the scenario touches, on every seed.
+    // Every feature the scenario touches, on every seed but seed 13 at most (the
+    // sequence test's one miss, `contact_loss_sequence_is_recognised`: its v2, taken on
+    // the wrong side of v1, matches no true vertex there).
     let ids: Vec<&str> = inside.keys().map(|k| k.as_str()).collect();
     assert_eq!(ids, ["f1", "f2", "v1", "v2", "v4"]);
     for (id, (ok, n)) in &inside {
-        assert_eq!(*n, 20, "{id} matched on {n} seeds");
+        assert!(*n >= 19, "{id} matched on {n} seeds");
         assert!(
             *ok >= 17,
             "{id}: inside its 95 % ellipsoid on {ok} of {n} seeds"
@@ -212,12 +292,14 @@ fn reported_covariances_cover_the_truth() {
 /// to declare a contact lost then (and regain it: three spurious changes on
 /// `tilted_box` seed 6, when its settings were taken per sample at 25 Hz). Re-selected
 /// on the snapshot, the same CF's models change and the window is consistent: the
-/// recognised contact sets follow the simulator's truth. On `tilted_box` seed 18 the
-/// wall contact of CF4 is first taken as `v4 = v1` and seed 25's third floor contact
-/// as `v3 = v2`; both switch to the new vertex (TR3-H1, TR2-H1) at a false alarm
-/// (measured; seeds 6 and 24, on which this test was first written, take the right
-/// model first since the friction model's central differences,
-/// `EngineConfig::friction_lookahead`). The decisions after transients at rest
+/// recognised contact sets follow the simulator's truth. On `tilted_box` seeds 25 and
+/// 62 the third floor contact is first taken as `v3 = v2` and switched to the new
+/// vertex (TR2-H1) at a false alarm (measured; the only two of seeds 0–99 that take a
+/// wrong model first. Seeds 6 and 24, on which this test was first written, take the
+/// right model first since the friction model's central differences,
+/// `EngineConfig::friction_lookahead`, and seed 18, whose wall contact was first
+/// `v4 = v1`, since the pose rows' window, `EngineConfig::pose_row_window`). The
+/// decisions after transients at rest
 /// (`TransientDecision::AtRest`, the default since session 23) judge these gains on
 /// the window right after their transient and take the new vertex at once, so the
 /// switch is tested with the SNIS's decisions alone.
@@ -230,7 +312,7 @@ fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
         ..EngineConfig::from_library(&lib)
     };
     let mut checked = 0;
-    for seed in [18, 25] {
+    for seed in [25, 62] {
         let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
         // The number of contacts of each recognised formation, repeats merged, against

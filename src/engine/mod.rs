@@ -299,6 +299,20 @@ pub struct EngineConfig {
     /// moment matching the paper's counts at 50 Hz (`tests/engine_rate.rs`) come out on
     /// 5–6 of 8 runs. See the README (*The pose rows on the contact manifold*).
     pub project_pose: bool,
+    /// Half-width (samples) of the window over which the NMSKF averages its pose rows
+    /// ([`NmskfConfig::pose_row_window`]; it needs the samples ahead, so it acts with
+    /// [`EngineConfig::friction_lookahead`]): the scatter of the measured poses, which
+    /// the rows otherwise count as excitation, is divided by `2h + 1` where the
+    /// contacts do not change. Default 2. Measured over seeds 0–39 and 100–139 of the
+    /// five built-in scenarios (400 runs, `pipeline_seeds -- 40 FIRST --pose-row-window
+    /// H`), against 0 (the rows at each sample's own pose, the default until session
+    /// 25): transitions detected within 6 samples after their transient 1738 of 1840
+    /// (0: 1736; 5: 1735), spurious CF changes 47 (55; 46), clean runs 324 (319; 318).
+    /// At ten times the paper's sensor noise, told to the engine (`--noise-times 10`,
+    /// cube seeds 0–19): 97 of 100 transitions found (90), 6 spurious changes (17), the
+    /// paper's counts on 16 runs (2), v1 inside its 95 % ellipsoid on 13 (0). See the
+    /// README (*Pose rows averaged over a window*).
+    pub pose_row_window: usize,
     /// After a transition, while a constrained primitive model (a new contact at an
     /// existing vertex, `v4 = v3`) leads the one that constrains nothing (`TR_i-H1`,
     /// a vertex and a face of its own) by less than this many nats, the NMSKF is
@@ -391,6 +405,7 @@ impl Default for EngineConfig {
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
             project_pose: false,
+            pose_row_window: 2,
             general_linearisation_margin: 5.0,
             same_cf_second_pass_age: 100,
             friction_lookahead: true,
@@ -2049,6 +2064,7 @@ pub fn run(
     ncfg.sliding_pose_noise = Some(cfg.sensor_noise.pose);
     ncfg.track_pose_information = cfg.wrench_information < 1.0;
     ncfg.project_pose = cfg.project_pose;
+    ncfg.pose_row_window = cfg.pose_row_window;
     let mut cf = Cf::new(free, Nmskf::new(ncfg)?);
     let m = cfg.snis_window.max(1);
     let mut snis = Snis::new(m, cfg.snis_alpha);
