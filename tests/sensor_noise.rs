@@ -2,10 +2,11 @@
 //! `polyfeat run --sensor-noise`): the filter adds V-A's model errors to the sensor's
 //! own noise instead of scaling it (`NoiseModel::with_model_error`), so the sequence
 //! is still recognised. Against the simulator's truth on `cube_in_corner` with ten
-//! times the paper's noise (1 N, 0.1 N·m, 1 mm, 5 mrad), seeds 0–4: told, 17 of the 25
-//! gains are found within 20 samples after their transients, with 6 spurious CF
-//! changes; read off the demonstration (`engine::noise`), 18 and 2; with the paper's
-//! sensor assumed, more than a hundred spurious changes.
+//! times the paper's noise (1 N, 0.1 N·m, 1 mm, 5 mrad), seeds 0–4: told, 20 of the 25
+//! gains are found within 20 samples after their transients, with no spurious CF
+//! change; read off the demonstration (`engine::noise`), 22 and 4; with the paper's
+//! sensor assumed, more than a hundred spurious changes. (Before the pose rows'
+//! window, `EngineConfig::pose_row_window`: 17 and 6 told, 18 and 2 read off.)
 
 use nalgebra::Matrix6;
 use polyfeat::compile::load_library;
@@ -91,8 +92,8 @@ fn a_noisier_sensor_told_to_the_pipeline_keeps_the_sequence() {
         cfg
     });
     assert_eq!(total, 25);
-    assert!(spurious <= 6, "{spurious} spurious CF changes over 5 seeds");
-    assert!(matched >= 15, "{matched} of {total} transitions matched");
+    assert!(spurious <= 3, "{spurious} spurious CF changes over 5 seeds");
+    assert!(matched >= 18, "{matched} of {total} transitions matched");
 }
 
 /// `free_space_scatter` recovers the sensor's wrench noise from the recognised
@@ -254,8 +255,8 @@ fn the_sensor_noise_is_read_off_simulated_demonstrations() {
 
 /// Untold, the pipeline reads a noisier sensor off the demonstration: on the cube at
 /// ten times the paper's noise (seeds 0–4, as above) it recognises the sequence as
-/// well as when told (measured: 18 and 17 of 25 gains within 20 samples after their
-/// transients, 2 and 6 spurious CF changes), where the paper's sensor assumed gives
+/// well as when told (measured: 22 and 20 of 25 gains within 20 samples after their
+/// transients, 4 and 0 spurious CF changes), where the paper's sensor assumed gives
 /// more than a hundred spurious changes.
 #[test]
 fn a_noisier_sensor_read_off_the_demonstration_keeps_the_sequence() {
@@ -270,5 +271,5 @@ fn a_noisier_sensor_read_off_the_demonstration_keeps_the_sequence() {
     });
     assert_eq!(total, 25);
     assert!(spurious <= 5, "{spurious} spurious CF changes over 5 seeds");
-    assert!(matched >= 15, "{matched} of {total} transitions matched");
+    assert!(matched >= 18, "{matched} of {total} transitions matched");
 }
