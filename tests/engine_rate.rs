@@ -205,3 +205,29 @@ fn the_reported_uncertainty_is_that_of_the_reference_rate() {
     }
     assert!(z.iter().all(|&z| z < 3.0), "errors in σ at 100 Hz: {z:?}");
 }
+
+/// A new contact is fitted (the mean of its prior and its first linearisation point)
+/// over twelve samples spaced as at the reference rate, not over the first twelve of a
+/// faster demonstration: at 100 Hz those span 0.11 s, too little motion to tell the
+/// new vertex from its mirror image through the old contact's line of action, pulled
+/// from the other side. Cube seed 2 at 100 Hz took its e-f gain so, with the new face
+/// the floor's plane with its normal down, which no reduction `f2 = f1` could match:
+/// an unreduced e-f (14 parameters) and three spurious CF changes after it. Thinned to
+/// the reference spacing, seeds 0–3 at 100 Hz get the paper's counts for CF1–CF4 with
+/// the gains into CF1–CF3 within 1 s after their transients and no spurious CF change
+/// (measured; before, the counts on 2 of 4 and 3 spurious changes).
+#[test]
+fn a_faster_demonstrations_new_contacts_are_fitted_as_at_the_reference_rate() {
+    let lib = shipped();
+    let cfg = EngineConfig::from_library(&lib);
+    let mut runs = 0;
+    for seed in 0..4 {
+        let (paper, in_time, spurious) = outcome(&cfg, seed, 100.0);
+        assert!(
+            paper && in_time && spurious == 0,
+            "seed {seed} at 100 Hz: the paper's counts {paper}, CF1–CF3 in time {in_time}, {spurious} spurious CF changes"
+        );
+        runs += 1;
+    }
+    assert_eq!(runs, 4);
+}

@@ -2908,7 +2908,9 @@ fn transform(
 }
 
 /// Prior of a new contact: the V-A covariances around the batch fit of the new
-/// contact over the first buffered samples ([`init::fit_vertex_face`]); the normal is
+/// contact over the first twelve buffered samples at the spacing of the library's
+/// reference rate ([`init::fit_vertex_face`]; a faster demonstration is thinned, so
+/// the fit sees as much motion as there; `tests/engine_rate.rs`); the normal is
 /// oriented so that the new contact pushes (φ > 0, eqs. 5–7).
 fn new_contact_prior(
     eng: &Engine,
@@ -2930,8 +2932,18 @@ fn new_contact_prior(
     let whiten = nalgebra::Vector6::from_fn(|i, _| 1.0 / noise.wrench[(i, i)].sqrt());
     let pose_std = noise.pose[(0, 0)].sqrt().max(1e-6) * 3.0;
     let blocks = snap.nmskf.blocks();
+    // Twelve samples at the library's reference rate: a faster demonstration is
+    // thinned to that spacing, so the fit sees the motion it would see there.
+    let stride = match buf {
+        [a, .., b] if eng.cfg.reference_rate_hz > 0.0 => {
+            let dt = (samples[*b].t - samples[*a].t) / (buf.len() - 1) as f64;
+            ((1.0 / eng.cfg.reference_rate_hz) / dt).round().max(1.0) as usize
+        }
+        _ => 1,
+    };
     let fit_samples: Vec<init::FitSample> = buf
         .iter()
+        .step_by(stride)
         .take(12)
         .map(|&ks| {
             let s = &samples[ks];
