@@ -100,6 +100,8 @@ fn main() {
                 cfg.forced_wrench_test = value.parse().expect("--forced-wrench-test true|false")
             }
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
+            "pose-factor" => cfg.pose_factor = value.parse().expect("--pose-factor F"),
+            "wrench-factor" => cfg.wrench_factor = value.parse().expect("--wrench-factor F"),
             "pose-row-window" => {
                 cfg.pose_row_window = value.parse().expect("--pose-row-window H")
             }
@@ -129,6 +131,7 @@ fn main() {
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
                  --project-pose true|false, --pose-row-window H, --noise-times K, \
+                 --pose-factor F, --wrench-factor F, \
                  --sign-update equality|moment, --rate HZ)"
             ),
         }
