@@ -2,7 +2,8 @@
 //! Target (issue 2): ≤ 5 µs per EC per sample for the NMSKF update. The update is
 //! measured without friction and with the pipeline's friction model (`μ = 0.2`, the
 //! sliding directions from the pose history; in the engine's configuration, central
-//! differences over the poses before and after each sample, `Nmskf::update_ahead`).
+//! differences over the poses before and after each sample, `Nmskf::update_ahead`,
+//! and the pose rows averaged over the engine's window, `EngineConfig::pose_row_window`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DVector, Vector3, Vector6};
@@ -41,11 +42,12 @@ fn sample(k: usize, i: usize) -> Sample {
     }
 }
 
-fn filter(k: usize, friction: f64, pose_information: bool) -> Nmskf {
+fn filter(k: usize, friction: f64, pose_information: bool, window: usize) -> Nmskf {
     let noise = NoiseModel::paper_sensor().inflated(5.0, 50.0);
     let mut cfg = NmskfConfig::new(noise);
     cfg.friction = friction;
     cfg.track_pose_information = pose_information;
+    cfg.pose_row_window = window;
     let mut f = Nmskf::new(cfg).unwrap();
     let prior = PriorConfig::default();
     for j in 0..k {
@@ -73,16 +75,18 @@ fn filter(k: usize, friction: f64, pose_information: bool) -> Nmskf {
 }
 
 fn bench(c: &mut Criterion) {
-    // The engine's configuration: friction with the samples ahead, and the pose
-    // information it keeps for `EngineConfig::wrench_information`.
-    for (group, friction, pose_information, ahead) in [
-        ("nmskf_update", 0.0, false, 0),
-        ("nmskf_update_friction", 0.2, false, 0),
-        ("nmskf_update_engine", 0.2, true, FRICTION_AHEAD),
+    // The engine's configuration: friction with the samples ahead, the pose
+    // information it keeps for `EngineConfig::wrench_information`, and its pose rows'
+    // window.
+    let window = polyfeat::engine::EngineConfig::default().pose_row_window;
+    for (group, friction, pose_information, ahead, window) in [
+        ("nmskf_update", 0.0, false, 0, 0),
+        ("nmskf_update_friction", 0.2, false, 0, 0),
+        ("nmskf_update_engine", 0.2, true, FRICTION_AHEAD, window),
     ] {
         let mut g = c.benchmark_group(group);
         for k in [1usize, 2, 4, 8] {
-            let f0 = filter(k, friction, pose_information);
+            let f0 = filter(k, friction, pose_information, window);
             let samples: Vec<Sample> = (200..1200 + ahead).map(|i| sample(k, i)).collect();
             g.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, _| {
                 let mut f = f0.clone();
@@ -99,7 +103,7 @@ fn bench(c: &mut Criterion) {
     }
     let mut g = c.benchmark_group("iekf_projection");
     for k in [1usize, 2, 4, 8] {
-        let f = filter(k, 0.0, false);
+        let f = filter(k, 0.0, false, 0);
         let kinds = vec![EcKind::VertexFace; k];
         let post = f.posterior();
         let lift = CfLift::new(&kinds);
