@@ -1288,6 +1288,10 @@ impl Nmskf {
     /// missing or lopsided ends the window.
     fn fill_window(&mut self, sample: &Sample, ahead: &[Sample]) {
         self.window.clear();
+        if self.cfg.project_pose {
+            // The projected pose's rows replace the window's.
+            return;
+        }
         let h = self.cfg.pose_row_window.min(self.since_change);
         for (i, a) in ahead.iter().take(h).enumerate() {
             let Some((tp, pp)) = self.history.iter().rev().nth(i) else {
