@@ -7,15 +7,18 @@
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
 //! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
-//! [--noise-times K] [--rate HZ]`: SEEDS seeds from
+//! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]`:
+//! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
 //! the simulator's friction coefficient instead of the scenario's (the engine keeps
 //! its own: with `0`, what remains wrong is not the friction model's), the pose rows
 //! on the contact manifold, the half-width of the pose rows' window, the sign
 //! constraints' update, and K times the paper's
-//! sensor noise in the simulator, told to the engine, and the scenario resampled to
-//! another rate (the engine folds its settings back). With the environment variable
+//! sensor noise in the simulator, told to the engine, the scenario resampled to
+//! another rate (the engine folds its settings back), the weight of the wrench
+//! information in the evidence (`EngineConfig::wrench_information`) and the IEKF's
+//! iteration cap (`ProjectionConfig::max_iterations`). With the environment variable
 //! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
 //! Fig. 5 rows beyond χ²(1)'s 99 % point) are listed before the run's line. A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
@@ -84,6 +87,9 @@ fn main() {
         match flag.as_str() {
             "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
             "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
+            "max-iterations" => {
+                cfg.projection.max_iterations = value.parse().expect("--max-iterations N")
+            }
             "scenario" => only = Some(value.clone()),
             "sim-friction" => sim_friction = Some(value.parse().expect("--sim-friction MU")),
             "friction-at-rest" => {
@@ -102,6 +108,9 @@ fn main() {
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
             "pose-factor" => cfg.pose_factor = value.parse().expect("--pose-factor F"),
             "wrench-factor" => cfg.wrench_factor = value.parse().expect("--wrench-factor F"),
+            "wrench-information" => {
+                cfg.wrench_information = value.parse().expect("--wrench-information RHO")
+            }
             "pose-row-window" => {
                 cfg.pose_row_window = value.parse().expect("--pose-row-window H")
             }
@@ -131,7 +140,7 @@ fn main() {
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
                  --project-pose true|false, --pose-row-window H, --noise-times K, \
-                 --pose-factor F, --wrench-factor F, \
+                 --pose-factor F, --wrench-factor F, --wrench-information RHO, --max-iterations N, \
                  --sign-update equality|moment, --rate HZ)"
             ),
         }

@@ -202,6 +202,50 @@ fn contacts_hold_and_nothing_penetrates() {
     assert!(checked > 50_000, "checked {checked} contact residuals");
 }
 
+/// `cube_in_corner`'s CF4 and CF5 touch the wall along more than their contacts: with
+/// the cube flat on the floor and the wall perpendicular to it, the whole vertical
+/// edge v1–v4 lies on the wall all through CF4, and in CF5 the whole face `y_g = max`
+/// (v1, v2, v4, v5) does. The simulated wall force acts at v4 (and v5) only, one of the
+/// force distributions of that line (face) contact, so the data cannot tell v4 from any
+/// point of the edge through v1 along `ez`, nor v5 from v2. Table I's hypotheses
+/// `v4 = v1` (TR3), "v4 on an edge vertical through an existing vertex" (F3-H2) and
+/// `v5 = v2` (TR4) are therefore true here, as Table I's H1 is: the engine's Bayes factor
+/// decides between true models (see the README's *The cube's wall*).
+#[test]
+fn the_cubes_wall_contacts_are_an_edge_and_a_face() {
+    let mut checked = 0usize;
+    for seed in SEEDS {
+        let sim = run("cube_in_corner", seed);
+        let t = &sim.truth;
+        for seg in t.segments.iter().filter(|g| g.kind == SegmentKind::Contact) {
+            let on_wall: &[&str] = match seg.formation.as_str() {
+                "f-f+v-f" => &["v1", "v4"],
+                "f-f+2v-f" => &["v1", "v2", "v4", "v5"],
+                _ => continue,
+            };
+            for i in seg.range() {
+                for v in on_wall {
+                    let r = dist(t, &t.poses[i], v, "f2");
+                    assert!(
+                        r.abs() < 1e-9,
+                        "seed {seed} sample {i}: {v} off the wall by {r:e}"
+                    );
+                    checked += 1;
+                }
+            }
+            // The simulated force on the wall acts at the contacts named, v4 (and v5).
+            let named: Vec<&str> = seg
+                .contacts
+                .iter()
+                .filter(|c| c.face == "f2")
+                .map(|c| c.vertex.as_str())
+                .collect();
+            assert!(named.contains(&"v4") && !named.contains(&"v1"), "{named:?}");
+        }
+    }
+    assert!(checked > 15_000, "checked {checked} wall distances");
+}
+
 #[test]
 fn gains_approach_and_losses_depart() {
     let mut gains = 0;
