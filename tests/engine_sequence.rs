@@ -589,3 +589,61 @@ fn a_decision_after_a_transient_judges_the_same_cf_on_its_wrench_rows() {
          the wrench rows, {n_off} of 4 on all rows"
     );
 }
+
+/// A segment's `log_evidence` lists the models of its CF's last comparison only: log
+/// evidences over different data are not Bayes factors. On `tilted_box` seed 0 the
+/// primitive `TR3-H1` ends CF4 trailing `v4 = v1` by more than
+/// `EngineConfig::primitive_margin`, so its reductions are not compared at the end;
+/// they were listed before with the evidence of their last comparison, about 1000
+/// samples earlier and 4770 nats lower, which read as a decisive rejection. On the
+/// cube, where `TR3-H1` is selected, its reductions are compared and listed.
+#[test]
+fn log_evidences_are_those_of_one_comparison() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let cfg = EngineConfig::from_library(&lib);
+    let cf4 = |name: &str| {
+        let sim = simulate(&scenario(name).unwrap(), 0).unwrap();
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        out.model
+            .segments
+            .iter()
+            .rev()
+            .find(|s| s.formation == "face_face_vertex")
+            .expect("CF4 recognised")
+            .clone()
+    };
+    let tb = cf4("tilted_box");
+    let best = tb
+        .log_evidence
+        .values()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let general = tb.log_evidence["TR3-H1"];
+    assert!(
+        best - general > cfg.primitive_margin,
+        "TR3-H1 trails by {:.1} nats",
+        best - general
+    );
+    let reductions: Vec<&String> = tb
+        .log_evidence
+        .keys()
+        .filter(|k| k.starts_with("TR3-H1 + "))
+        .collect();
+    assert!(reductions.is_empty(), "listed: {reductions:?}");
+    let cube = cf4("cube_in_corner");
+    assert!(
+        cube.hypothesis.starts_with("v4 on the edge"),
+        "{}",
+        cube.hypothesis
+    );
+    let listed = cube
+        .log_evidence
+        .keys()
+        .filter(|k| k.starts_with("TR3-H1 + "))
+        .count();
+    assert!(
+        listed >= 3,
+        "{listed} reductions of TR3-H1 listed on the cube"
+    );
+}

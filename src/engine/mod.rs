@@ -562,7 +562,14 @@ struct Cf {
     /// The current reduced model of this CF (None = no extra hypothesis).
     reduction: Option<(Selected, String)>,
     nmskf: Nmskf,
+    /// Each compared model's log evidence at the last comparison that included it
+    /// (a periodic re-comparison leaves distant models out, and the reductions of a
+    /// primitive model that trails by more than `primitive_margin` are not compared:
+    /// their entries are older, over fewer samples).
     evidence: BTreeMap<String, f64>,
+    /// The models of the last comparison: the entries of `evidence` over the same
+    /// data, which are reported.
+    compared: std::collections::BTreeSet<String>,
     n_params: usize,
     last: Option<Projection>,
     /// Each compared model's last projection (by its evidence key): the start of its
@@ -594,6 +601,7 @@ impl Cf {
             reduction: None,
             nmskf,
             evidence: BTreeMap::new(),
+            compared: Default::default(),
             n_params: 0,
             last: None,
             starts: Default::default(),
@@ -1501,6 +1509,7 @@ impl<'a> Engine<'a> {
             for (k, v) in &evidence {
                 cf.evidence.insert(k.clone(), *v);
             }
+            cf.compared = evidence.keys().cloned().collect();
             self.tie_shared_faces(cf)?;
             // Linearise the NMSKF at a constrained primitive model's estimate (a new
             // contact at an existing vertex) only once the evidence prefers it to the
@@ -1770,7 +1779,14 @@ impl<'a> Engine<'a> {
             assumptions,
             parameters: cf.n_params,
             contacts,
-            log_evidence: cf.evidence.clone(),
+            // Only the last comparison's: older entries are over fewer samples, and
+            // log evidences over different data are not comparable.
+            log_evidence: cf
+                .evidence
+                .iter()
+                .filter(|(k, _)| cf.compared.contains(*k))
+                .map(|(k, v)| (k.clone(), *v))
+                .collect(),
             features,
         }
     }
@@ -2209,6 +2225,7 @@ pub fn run(
             cf = chosen.cf;
             if same {
                 cf.evidence = old.evidence.clone();
+                cf.compared = old.compared.clone();
             } else {
                 age = buf.len();
             }
@@ -2896,6 +2913,7 @@ fn transform(
         reduction: None,
         nmskf,
         evidence: BTreeMap::new(),
+        compared: Default::default(),
         n_params: to_t.n_params,
         last: None,
         starts: Default::default(),

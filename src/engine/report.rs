@@ -106,7 +106,9 @@ pub struct SegmentReport {
     pub parameters: usize,
     /// The ECs, named after reduction.
     pub contacts: Vec<ContactReport>,
-    /// Log evidence of every hypothesis compared in this segment.
+    /// Log evidence of every model compared at the CF's last comparison, all over the
+    /// same data (the reductions of a primitive model that trailed the best by more
+    /// than `EngineConfig::primitive_margin` are not compared, and not listed).
     pub log_evidence: BTreeMap<String, f64>,
     /// Features at the end of the segment (contact segments).
     #[serde(skip_serializing_if = "Option::is_none")]
