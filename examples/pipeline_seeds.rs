@@ -87,6 +87,9 @@ fn main() {
         match flag.as_str() {
             "dense" => cfg.dense_relinearisation = value.parse().expect("--dense N"),
             "acceleration" => cfg.projection.geodesic_acceleration = value.parse().ok(),
+            "primitive-margin" => {
+                cfg.primitive_margin = value.parse().expect("--primitive-margin NATS")
+            }
             "max-iterations" => {
                 cfg.projection.max_iterations = value.parse().expect("--max-iterations N")
             }
@@ -140,7 +143,7 @@ fn main() {
                  --sim-friction MU, --without-assumption NAME, --friction-at-rest disk|circle, \
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
                  --project-pose true|false, --pose-row-window H, --noise-times K, \
-                 --pose-factor F, --wrench-factor F, --wrench-information RHO, --max-iterations N, \
+                 --pose-factor F, --wrench-factor F, --wrench-information RHO, --max-iterations N, --primitive-margin NATS, \
                  --sign-update equality|moment, --rate HZ)"
             ),
         }
