@@ -7,7 +7,8 @@
 //! [--acceleration K|none] [--scenario NAME] [--sim-friction MU]
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
 //! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
-//! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]`:
+//! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
+//! [--primitive-margin NATS]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
@@ -17,8 +18,9 @@
 //! constraints' update, and K times the paper's
 //! sensor noise in the simulator, told to the engine, the scenario resampled to
 //! another rate (the engine folds its settings back), the weight of the wrench
-//! information in the evidence (`EngineConfig::wrench_information`) and the IEKF's
-//! iteration cap (`ProjectionConfig::max_iterations`). With the environment variable
+//! information in the evidence (`EngineConfig::wrench_information`), the IEKF's
+//! iteration cap (`ProjectionConfig::max_iterations`) and the margin within which a
+//! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`). With the environment variable
 //! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
 //! Fig. 5 rows beyond χ²(1)'s 99 % point) are listed before the run's line. A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
