@@ -13,7 +13,9 @@
 //! estimated counterpart is already paired with another true feature (a wrong merge)
 //! stays unmatched; the face of its gained contact is still paired where that is
 //! unique (`v4 = v1` on a wall that holds the whole edge v1–v4: v4 unmatched, the
-//! wall matched).
+//! wall matched). Conversely, a gained vertex that the model keeps on a face of its
+//! own (an unmerged copy of a true face already paired) is paired by itself, its face
+//! left unmatched.
 
 use crate::engine::report::{ModelReport, SegmentKind as EstKind, SegmentReport};
 use crate::sim::{SegmentKind as TruthKind, Truth};
@@ -134,6 +136,49 @@ fn bind_faces_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bo
     bound
 }
 
+/// Vertices only: pair the unmatched true vertex of a contact of `tc` with the vertex
+/// of `ec` where the contact's face cannot be paired (the model keeps the vertex on a
+/// face of its own that no reduction merged into the true face's estimate: `F2-H3`,
+/// v3 on an unreduced copy of the floor) and that vertex is the only one consistent
+/// with the pairs already made, and no other unpaired true vertex could take it.
+/// Left unpaired, such a contact is free for a later true contact of the whole-set
+/// pass, which would pair the wall's gain with the old floor copy.
+fn bind_vertices_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
+    let open: Vec<(&str, &str)> = tc
+        .iter()
+        .filter(|(tv, tf)| !m.vertices.contains_key(*tv) && m.faces.contains_key(*tf))
+        .copied()
+        .collect();
+    let cands: Vec<Vec<&str>> = open
+        .iter()
+        .map(|(tv, tf)| {
+            let mut c: Vec<&str> = ec
+                .iter()
+                .filter(|(ev, ef)| consistent(&m.vertices, tv, ev) && !consistent(&m.faces, tf, ef))
+                .map(|(ev, _)| *ev)
+                .collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        })
+        .collect();
+    let mut bound = false;
+    for (i, (tv, _)) in open.iter().enumerate() {
+        if let [e] = cands[i].as_slice() {
+            let claimed = open
+                .iter()
+                .zip(&cands)
+                .filter(|((v, _), c)| v != tv && c.contains(e))
+                .count();
+            if claimed == 0 && consistent(&m.vertices, tv, e) {
+                bind(&mut m.vertices, tv, e);
+                bound = true;
+            }
+        }
+    }
+    bound
+}
+
 /// Match the estimated features of `model` to the true features of `truth` by their
 /// contacts (see the module docs). The contacts gained at each true transition are
 /// paired first with those gained in the model, then whole contact sets; a pairing is
@@ -185,6 +230,11 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
         let mut changed = false;
         for (t, e) in &gained {
             changed |= bind_unique(&mut m, t, e);
+        }
+        if !changed {
+            for (t, e) in &gained {
+                changed |= bind_vertices_unique(&mut m, t, e);
+            }
         }
         if !changed {
             for (t, e) in &pairs {

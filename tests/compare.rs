@@ -279,6 +279,35 @@ fn a_wall_contact_merged_into_an_old_vertex_still_matches_the_wall() {
 }
 
 #[test]
+fn a_vertex_kept_on_its_own_face_is_matched_and_that_face_is_not_the_wall() {
+    // CF3 unreduced: the third floor vertex on a face of its own (`fc`, F2-H3), then
+    // the wall contact taken at v1's vertex (`v4 = v1`), as on `cube_in_corner` seed 32
+    // (demo --seed 32 printed the wall's row against `fc`, 90° off).
+    let mut s = shuffled();
+    s[6] = seg(309, 401, C, &[("q3", "fc"), ("q9", "fa"), ("q7", "fa")]);
+    s[8] = seg(
+        407,
+        599,
+        C,
+        &[("q9", "fb"), ("q9", "fa"), ("q7", "fa"), ("q3", "fc")],
+    );
+    s.truncate(9);
+    let mut t = truth();
+    t.segments.truncate(9);
+    t.segments[8].end = 599;
+    let m = match_features(&model(s), &t);
+    assert_eq!(m.vertices.get("v3").map(String::as_str), Some("q3"));
+    assert_eq!(m.vertices.get("v4"), None, "q9 is v1's");
+    assert_eq!(m.faces.get("f1").map(String::as_str), Some("fa"));
+    assert_eq!(
+        m.faces.get("f2").map(String::as_str),
+        Some("fb"),
+        "the wall, not the floor's copy: {:?}",
+        m.faces
+    );
+}
+
+#[test]
 fn a_missed_cf_leaves_its_new_features_unmatched() {
     // The wall contacts were never recognised.
     let mut s = shuffled();
