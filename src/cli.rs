@@ -111,10 +111,17 @@ impl CliError {
 }
 
 /// Parse the process arguments and run.
+///
+/// The standard streams are locked per write, not for the whole run: a lock held by
+/// this thread would block every other thread that writes to stderr (the panic
+/// message of a worker thread of the engine's parallel evaluations), and the run
+/// would hang instead of failing.
 pub fn run() -> Result<ExitCode, CliError> {
-    let stdout = std::io::stdout();
-    let stderr = std::io::stderr();
-    run_with(std::env::args_os(), &mut stdout.lock(), &mut stderr.lock())
+    run_with(
+        std::env::args_os(),
+        &mut std::io::stdout(),
+        &mut std::io::stderr(),
+    )
 }
 
 /// Run with explicit arguments and output streams (testable).
