@@ -20,9 +20,10 @@
 //! another rate (the engine folds its settings back), the weight of the wrench
 //! information in the evidence (`EngineConfig::wrench_information`), the IEKF's
 //! iteration cap (`ProjectionConfig::max_iterations`) and the margin within which a
-//! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`). With the environment variable
-//! `OUTLIERS` set, each run's features outside their 95 % ellipsoid (and, on the cube,
-//! Fig. 5 rows beyond χ²(1)'s 99 % point) are listed before the run's line. A true
+//! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`).
+//! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
+//! run's line, and with the environment variable `OUTLIERS` set so are its features
+//! outside their 95 % ellipsoid. A true
 //! transition counts as found in time when its CF is recognised at most `LATE` samples
 //! after it (the transients here last 2–18 samples, and issue 4 asks for 6 after the
 //! transient); a clean run finds every transition in time with no spurious change. The
@@ -250,6 +251,8 @@ fn main() {
             {
                 h1 += 1;
             }
+            // Printed after the run's line.
+            let mut notes: Vec<String> = Vec::new();
             if name == "cube_in_corner" {
                 let mut outliers = Vec::new();
                 for r in fig5_rows(model, &sim.truth) {
@@ -270,10 +273,10 @@ fn main() {
                     }
                 }
                 if !outliers.is_empty() {
-                    println!(
+                    notes.push(format!(
                         "    Fig. 5 rows beyond χ²(1)'s 99 %: {}",
                         outliers.join(", ")
-                    );
+                    ));
                 }
             }
             let m = match_features(model, &sim.truth);
@@ -292,10 +295,10 @@ fn main() {
                 feats[k].errors.push(err);
                 let m2 = mahalanobis2(&e, cov);
                 if std::env::var_os("OUTLIERS").is_some() && m2 > 7.81 {
-                    println!(
+                    notes.push(format!(
                         "    {} outside its 95 % ellipsoid: Mahalanobis² {:.1}, error {:.2?}",
                         feats[k].id, m2, err
-                    );
+                    ));
                 }
                 feats[k].m2.push(m2);
             };
@@ -357,6 +360,9 @@ fn main() {
                     missed.join(" "),
                     seen.spurious
                 );
+            }
+            for n in &notes {
+                println!("{n}");
             }
         }
         times.sort_by(f64::total_cmp);
