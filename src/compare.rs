@@ -95,67 +95,57 @@ fn bind_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
     bound
 }
 
-/// Faces only: pair the unmatched true face of a contact of `tc` with the estimated
-/// face of `ec` where the contact's vertex cannot be paired (the model names, for it,
-/// a vertex already paired with another true vertex: a merge such as `v4 = v1`, where
-/// the whole edge v1–v4 lies in the wall) and that face is the only one consistent
-/// with the pairs already made, and no other unpaired true face could take it.
-fn bind_faces_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
-    let open: Vec<(&str, &str)> = tc
-        .iter()
-        .filter(|(tv, tf)| !m.faces.contains_key(*tf) && !m.vertices.contains_key(*tv))
-        .copied()
-        .collect();
-    let cands: Vec<Vec<&str>> = open
-        .iter()
-        .map(|(tv, tf)| {
-            let mut c: Vec<&str> = ec
-                .iter()
-                .filter(|(ev, ef)| consistent(&m.faces, tf, ef) && !consistent(&m.vertices, tv, ev))
-                .map(|(_, ef)| *ef)
-                .collect();
-            c.sort_unstable();
-            c.dedup();
-            c
-        })
-        .collect();
-    let mut bound = false;
-    for (i, (_, tf)) in open.iter().enumerate() {
-        if let [e] = cands[i].as_slice() {
-            let claimed = open
-                .iter()
-                .zip(&cands)
-                .filter(|((_, f), c)| f != tf && c.contains(e))
-                .count();
-            if claimed == 0 && consistent(&m.faces, tf, e) {
-                bind(&mut m.faces, tf, e);
-                bound = true;
-            }
-        }
-    }
-    bound
+/// Which feature of a contact a one-sided pass pairs.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Faces only: pair the unmatched true face of a contact with the estimated face
+    /// where the contact's vertex cannot be paired (the model names, for it, a vertex
+    /// already paired with another true vertex: a merge such as `v4 = v1`, where the
+    /// whole edge v1–v4 lies in the wall).
+    Face,
+    /// Vertices only: pair the unmatched true vertex of a contact, whose true face is
+    /// paired, with the estimated vertex where the contact's face cannot be paired
+    /// (the model keeps the vertex on a face of its own that no reduction merged into
+    /// the true face's estimate: `F2-H3`, v3 on an unreduced copy of the floor). Left
+    /// unpaired, such a contact is free for a later true contact of the whole-set pass,
+    /// which would pair the wall's gain with the old floor copy.
+    Vertex,
 }
 
-/// Vertices only: pair the unmatched true vertex of a contact of `tc` with the vertex
-/// of `ec` where the contact's face cannot be paired (the model keeps the vertex on a
-/// face of its own that no reduction merged into the true face's estimate: `F2-H3`,
-/// v3 on an unreduced copy of the floor) and that vertex is the only one consistent
-/// with the pairs already made, and no other unpaired true vertex could take it.
-/// Left unpaired, such a contact is free for a later true contact of the whole-set
-/// pass, which would pair the wall's gain with the old floor copy.
-fn bind_vertices_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) -> bool {
+impl Side {
+    /// (this side's id, the other side's id) of a contact `(vertex, face)`.
+    fn of<'a>(self, &(v, f): &(&'a str, &'a str)) -> (&'a str, &'a str) {
+        match self {
+            Side::Face => (f, v),
+            Side::Vertex => (v, f),
+        }
+    }
+}
+
+/// One side of the contacts of `tc` paired with that side of `ec` ([`Side`]), where the
+/// other side cannot be paired, the estimated feature is the only one consistent with
+/// the pairs already made, and no other unpaired true feature could take it.
+fn bind_side_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>, side: Side) -> bool {
+    let FeatureMatch { vertices, faces } = m;
+    let (own, other) = match side {
+        Side::Face => (faces, &*vertices),
+        Side::Vertex => (vertices, &*faces),
+    };
     let open: Vec<(&str, &str)> = tc
         .iter()
-        .filter(|(tv, tf)| !m.vertices.contains_key(*tv) && m.faces.contains_key(*tf))
-        .copied()
+        .map(|c| side.of(c))
+        .filter(|(to, tx)| {
+            !own.contains_key(*to) && other.contains_key(*tx) == (side == Side::Vertex)
+        })
         .collect();
     let cands: Vec<Vec<&str>> = open
         .iter()
-        .map(|(tv, tf)| {
+        .map(|(to, tx)| {
             let mut c: Vec<&str> = ec
                 .iter()
-                .filter(|(ev, ef)| consistent(&m.vertices, tv, ev) && !consistent(&m.faces, tf, ef))
-                .map(|(ev, _)| *ev)
+                .map(|c| side.of(c))
+                .filter(|(eo, ex)| consistent(own, to, eo) && !consistent(other, tx, ex))
+                .map(|(eo, _)| eo)
                 .collect();
             c.sort_unstable();
             c.dedup();
@@ -163,15 +153,15 @@ fn bind_vertices_unique(m: &mut FeatureMatch, tc: &Pairs<'_>, ec: &Pairs<'_>) ->
         })
         .collect();
     let mut bound = false;
-    for (i, (tv, _)) in open.iter().enumerate() {
+    for (i, (to, _)) in open.iter().enumerate() {
         if let [e] = cands[i].as_slice() {
             let claimed = open
                 .iter()
                 .zip(&cands)
-                .filter(|((v, _), c)| v != tv && c.contains(e))
+                .filter(|((o, _), c)| o != to && c.contains(e))
                 .count();
-            if claimed == 0 && consistent(&m.vertices, tv, e) {
-                bind(&mut m.vertices, tv, e);
+            if claimed == 0 && consistent(own, to, e) {
+                bind(own, to, e);
                 bound = true;
             }
         }
@@ -233,7 +223,7 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
         }
         if !changed {
             for (t, e) in &gained {
-                changed |= bind_vertices_unique(&mut m, t, e);
+                changed |= bind_side_unique(&mut m, t, e, Side::Vertex);
             }
         }
         if !changed {
@@ -243,7 +233,7 @@ pub fn match_features(model: &ModelReport, truth: &Truth) -> FeatureMatch {
         }
         if !changed {
             for (t, e) in &gained {
-                changed |= bind_faces_unique(&mut m, t, e);
+                changed |= bind_side_unique(&mut m, t, e, Side::Face);
             }
         }
         if !changed {
