@@ -235,6 +235,14 @@ fn a_wrong_merge_leaves_the_true_feature_unmatched() {
     assert_eq!(m.vertices.get("v4").map(String::as_str), Some("q1"));
 }
 
+/// The truth of `truth()` with the demonstration ending in CF4 (as `tilted_box` does).
+fn truth_ending_in_cf4() -> Truth {
+    let mut t = truth();
+    t.segments.truncate(9);
+    t.segments[8].end = 599;
+    t
+}
+
 #[test]
 fn a_wall_contact_merged_into_an_old_vertex_still_matches_the_wall() {
     // The engine took the wall contact at v1's vertex (`v4 = v1`: the whole edge
@@ -248,9 +256,7 @@ fn a_wall_contact_merged_into_an_old_vertex_still_matches_the_wall() {
         &[("q9", "fb"), ("q9", "fa"), ("q7", "fa"), ("q3", "fa")],
     );
     s.truncate(9);
-    let mut t = truth();
-    t.segments.truncate(9);
-    t.segments[8].end = 599;
+    let t = truth_ending_in_cf4();
     let m = match_features(&model(s), &t);
     assert_eq!(m.vertices.get("v1").map(String::as_str), Some("q9"));
     assert_eq!(
@@ -292,9 +298,7 @@ fn a_vertex_kept_on_its_own_face_is_matched_and_that_face_is_not_the_wall() {
         &[("q9", "fb"), ("q9", "fa"), ("q7", "fa"), ("q3", "fc")],
     );
     s.truncate(9);
-    let mut t = truth();
-    t.segments.truncate(9);
-    t.segments[8].end = 599;
+    let t = truth_ending_in_cf4();
     let m = match_features(&model(s), &t);
     assert_eq!(m.vertices.get("v3").map(String::as_str), Some("q3"));
     assert_eq!(m.vertices.get("v4"), None, "q9 is v1's");
