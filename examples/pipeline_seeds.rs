@@ -8,7 +8,8 @@
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
 //! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
 //! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
-//! [--primitive-margin NATS]`:
+//! [--primitive-margin NATS] [--duplicate-tolerance FRAC]
+//! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
 //! projection's geodesic acceleration set (defaults: the engine's), one scenario only,
@@ -19,8 +20,11 @@
 //! sensor noise in the simulator, told to the engine, the scenario resampled to
 //! another rate (the engine folds its settings back), the weight of the wrench
 //! information in the evidence (`EngineConfig::wrench_information`), the IEKF's
-//! iteration cap (`ProjectionConfig::max_iterations`) and the margin within which a
-//! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`).
+//! iteration cap (`ProjectionConfig::max_iterations`), the margin within which a
+//! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`)
+//! the tolerance of a contact counted twice (`EngineConfig::duplicate_tolerance`,
+//! 0 for none) and whether false alarms are judged at the unreduced estimate too
+//! (`EngineConfig::false_alarm_unreduced`).
 //! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
 //! run's line, and with the environment variable `OUTLIERS` set so are its features
 //! outside their 95 % ellipsoid. A true
@@ -117,6 +121,13 @@ fn main() {
             "wrench-information" => {
                 cfg.wrench_information = value.parse().expect("--wrench-information RHO")
             }
+            "false-alarm-unreduced" => {
+                cfg.false_alarm_unreduced =
+                    value.parse().expect("--false-alarm-unreduced true|false")
+            }
+            "duplicate-tolerance" => {
+                cfg.duplicate_tolerance = value.parse().expect("--duplicate-tolerance FRAC")
+            }
             "pose-row-window" => {
                 cfg.pose_row_window = value.parse().expect("--pose-row-window H")
             }
@@ -147,7 +158,7 @@ fn main() {
                  --friction-load-cap true|false, --decide-after-transient never|rest|always, --forced-wrench-test true|false, \
                  --project-pose true|false, --pose-row-window H, --noise-times K, \
                  --pose-factor F, --wrench-factor F, --wrench-information RHO, --max-iterations N, --primitive-margin NATS, \
-                 --sign-update equality|moment, --rate HZ)"
+                 --duplicate-tolerance FRAC, --false-alarm-unreduced true|false, --sign-update equality|moment, --rate HZ)"
             ),
         }
     }

@@ -302,19 +302,26 @@ fn reported_covariances_cover_the_truth() {
 /// decisions after transients at rest
 /// (`TransientDecision::AtRest`, the default since session 23) judge these gains on
 /// the window right after their transient and take the new vertex at once, so the
-/// switch is tested with the SNIS's decisions alone.
+/// switch is tested with the SNIS's decisions alone. So is it with the guard against a
+/// contact counted twice off (`EngineConfig::duplicate_tolerance`): `v3 = v2` on a
+/// copy of the floor is that, and with the guard seed 62 takes the new vertex without
+/// a switch (its contact sets still follow the truth: checked below).
 #[test]
 fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let cfg = EngineConfig {
+    let guarded = EngineConfig {
         decide_after_transient: TransientDecision::Never,
         ..EngineConfig::from_library(&lib)
     };
+    let cfg = EngineConfig {
+        duplicate_tolerance: 0.0,
+        ..guarded
+    };
     let mut checked = 0;
-    for seed in [25, 62] {
+    for (seed, cfg, switch) in [(25, &cfg, true), (62, &cfg, true), (62, &guarded, false)] {
         let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
-        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
         // The number of contacts of each recognised formation, repeats merged, against
         // the truth's.
         let mut got: Vec<usize> = Vec::new();
@@ -347,10 +354,12 @@ fn a_wrong_hypothesis_is_switched_not_taken_for_a_contact_loss() {
                     .iter()
                     .any(|e| e.what == "switch" && e.sample == d.sample)
         });
-        assert!(switched_alarm, "seed {seed}: no false alarm with a switch");
+        if switch {
+            assert!(switched_alarm, "seed {seed}: no false alarm with a switch");
+        }
         checked += 1;
     }
-    assert_eq!(checked, 2);
+    assert_eq!(checked, 3);
 }
 
 /// A lost contact shows in its own pose equation: a loss is not declared while the
@@ -440,12 +449,20 @@ fn a_new_contact_at_an_old_vertex_does_not_reduce_old_geometry() {
 /// 0–7; with session 21's round-robin order in the Jacobi SVD of the wrench base, which
 /// moves the results at rounding level only, 4 and 9; without the judgement 9 and
 /// 23–24. (Over seeds 0–7 alone, with the bounds 3 and 8, the test had no margin, and
-/// that rounding change failed it.)
+/// that rounding change failed it.) Measured with the guard against a contact counted
+/// twice off (`EngineConfig::duplicate_tolerance`, session 27): with it most of these
+/// runs no longer take the degenerate model the misfit led to, and the judgement
+/// changes little (3 runs and 6 missed with it, 2 and 5 without; over the 800 runs of
+/// `pipeline_seeds -- 40 FIRST`, FIRST = 0, 100, 200, 300, 38 spurious changes and
+/// 669 clean runs with it, 42 and 673 without).
 #[test]
 fn a_wrong_early_reduction_is_not_taken_for_a_contact_gain() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let on = EngineConfig::from_library(&lib);
+    let on = EngineConfig {
+        duplicate_tolerance: 0.0,
+        ..EngineConfig::from_library(&lib)
+    };
     let off = EngineConfig {
         false_alarm_unreduced: false,
         ..on
@@ -645,5 +662,88 @@ fn log_evidences_are_those_of_one_comparison() {
     assert!(
         listed >= 3,
         "{listed} reductions of TR3-H1 listed on the cube"
+    );
+}
+
+/// Segments of `model` whose selected model counts one contact twice: two v-f
+/// contacts whose vertices, as estimated at the segment's end, lie within `frac · l`
+/// of each other, on faces whose unit normals differ by less than `frac` and whose
+/// offsets differ by less than `frac · l` (read off the reported features, not the
+/// engine's own test).
+fn segments_with_a_contact_twice(
+    model: &polyfeat::engine::report::ModelReport,
+    frac: f64,
+    l: f64,
+) -> usize {
+    let dist = |a: &[f64; 3], b: &[f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    model
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Contact)
+        .filter(|s| {
+            let Some(fs) = &s.features else { return false };
+            let vertex = |id: &str| fs.object_vertices.iter().find(|v| v.id == id);
+            let face = |id: &str| fs.environment_faces.iter().find(|f| f.id == id);
+            let c: Vec<_> = s
+                .contacts
+                .iter()
+                .filter(|c| c.ty == "v-f")
+                .filter_map(|c| Some((vertex(&c.vertex)?, face(&c.face)?)))
+                .collect();
+            c.iter().enumerate().any(|(i, (va, fa))| {
+                c[i + 1..].iter().any(|(vb, fb)| {
+                    dist(&va.position, &vb.position) < frac * l
+                        && dist(&fa.normal, &fb.normal) < frac
+                        && (fa.offset - fb.offset).abs() < frac * l
+                })
+            })
+        })
+        .count()
+}
+
+/// `EngineConfig::duplicate_tolerance`: on `cube_rotated_grasp` (the box hypotheses
+/// along `ex` and `ey` false) an NMSKF linearised at a false early reduction of e-f
+/// can collapse the second contact onto the first (`v2` 0.1 mm from `v1`, on a copy
+/// of the floor), and the unreduced model then wins its Bayes factor by hundreds of
+/// nats; the CF behaves as one contact and the moments about the true edge raise
+/// alarms that end in spurious CF changes. Seeds 120–139, measured: without the
+/// guard 11 spurious changes and 11 true transitions missed, and a contact counted
+/// twice in the reported models of 4 runs; with it none of these (every transition
+/// found, 99 of 100 within 6 samples after their transients).
+#[test]
+fn a_contact_counted_twice_is_not_selected() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    let off = EngineConfig {
+        duplicate_tolerance: 0.0,
+        ..on
+    };
+    let l = on.prior.length_scale;
+    let tally = |cfg: &EngineConfig| {
+        let (mut spurious, mut missed, mut twice, mut total) = (0, 0, 0, 0);
+        for seed in 120..140 {
+            let sim = simulate(&scenario("cube_rotated_grasp").unwrap(), seed).unwrap();
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            spurious += seen.spurious.len();
+            missed += seen.transitions.iter().filter(|t| t.1.is_none()).count();
+            total += seen.transitions.len();
+            twice += usize::from(segments_with_a_contact_twice(&out.model, 0.01, l) > 0);
+        }
+        (spurious, missed, twice, total)
+    };
+    let (s_on, m_on, d_on, total) = tally(&on);
+    let (s_off, m_off, d_off, _) = tally(&off);
+    assert_eq!(total, 100);
+    assert!(
+        s_on <= 2 && m_on <= 2 && d_on == 0,
+        "with the guard: {s_on} spurious, {m_on} missed, {d_on} runs with a contact twice"
+    );
+    assert!(
+        d_off >= 3 && s_off >= s_on + 5,
+        "without the guard: {s_off} spurious, {m_off} missed, {d_off} runs with a contact twice"
     );
 }

@@ -222,6 +222,20 @@ pub struct EngineConfig {
     /// `wrench_information` 0.3 it changes no decision on the 80 runs of
     /// `pipeline_seeds 40` and stays as a guard.
     pub vertex_prior_support: f64,
+    /// Two v-f contacts of a model's estimate whose vertices lie within this
+    /// fraction of the prior length scale `l` of each other, on faces whose unit
+    /// normals differ by less than it and whose offsets differ by less than it
+    /// times `l`, are one contact counted twice; such a model is selected only when
+    /// every compared model is one ([`duplicate_contacts`]). The degenerate fit
+    /// arises where an NMSKF linearised at a false reduction collapses a second
+    /// contact onto the first (e-f on `cube_rotated_grasp`: `v2` 0.1 mm from `v1`
+    /// on a copy of the floor, 450 nats above the true model); the CF then
+    /// behaves as one contact, and every later moment about the edge raised
+    /// alarms and spurious CF changes. Default 0.01 (2.5 mm for `l = 0.25 m`); 0
+    /// turns the guard off. Over 800 runs (`pipeline_seeds -- 40 FIRST`, FIRST = 0,
+    /// 100, 200, 300) spurious CF changes 43 instead of 106, clean runs 669 instead
+    /// of 646; see the README.
+    pub duplicate_tolerance: f64,
     /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
     /// model's estimate, and keep the more consistent of the two runs over the window
     /// (see `decide`). A wrong early reduction makes the wrench equation inconsistent
@@ -401,6 +415,7 @@ impl Default for EngineConfig {
             wrench_information: 0.3,
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
+            duplicate_tolerance: 0.01,
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
@@ -805,6 +820,35 @@ fn face_carried(
             }
             wrench_novelty(kinds, &y, pose, noise) < threshold
         })
+}
+
+/// Whether two v-f ECs of the estimate `x` (the blocks' parameters side by side) are
+/// one contact counted twice: their vertices within `frac · l` of each other, their
+/// unit normals within `frac` and their offsets within `frac · l`, with `l` the prior
+/// length scale ([`EngineConfig::duplicate_tolerance`]). A vertex on two different
+/// faces (`v2 = v1` on the wall) or two vertices on one face are not. `frac = 0`
+/// finds none.
+fn duplicate_contacts(kinds: &[EcKind], x: &[f64], frac: f64, l: f64) -> bool {
+    let n = EcKind::VertexFace.model().n_params();
+    let mut vf: Vec<(Vector3<f64>, Vector3<f64>, f64)> = Vec::new();
+    let mut o = 0;
+    for k in kinds {
+        if *k == EcKind::VertexFace {
+            if let Some(b) = x.get(o..o + n) {
+                vf.push((
+                    Vector3::new(b[0], b[1], b[2]),
+                    Vector3::new(b[3], b[4], b[5]),
+                    b[6],
+                ));
+            }
+        }
+        o += k.model().n_params();
+    }
+    vf.iter().enumerate().any(|(i, (pa, na, da))| {
+        vf[i + 1..].iter().any(|(pb, nb, db)| {
+            (pa - pb).norm() < frac * l && (na - nb).norm() < frac && (da - db).abs() < frac * l
+        })
+    })
 }
 
 /// A fingerprint of the IEKF prior (mean and covariance, bit for bit): a cached prior
@@ -1271,6 +1315,7 @@ impl<'a> Engine<'a> {
         let mut starts: Vec<(String, DVector<f64>, f64)> = Vec::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
         let mut best: Option<(f64, Choice, Projection, String)> = None;
+        let mut best_dup: Option<(f64, Choice, Projection, String)> = None;
         // Keep the two most plausible primitive models (without reduction), the second
         // only within `primitive_margin` of the first, and compare the reductions on
         // top of those only.
@@ -1457,13 +1502,25 @@ impl<'a> Engine<'a> {
                         self.cfg.prior.length_scale,
                     )
                 });
-            if supported && novel && best.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+            // A model whose estimate makes two of its contacts one contact twice is
+            // a degenerate fit, taken only when no other model is left.
+            let distinct = !duplicate_contacts(
+                &kinds,
+                p.x.as_slice(),
+                self.cfg.duplicate_tolerance,
+                self.cfg.prior.length_scale,
+            );
+            let slot = if distinct { &mut best } else { &mut best_dup };
+            if supported && novel && slot.as_ref().is_none_or(|b| p.log_evidence > b.0) {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
                     red.map(|(s, i)| (s.clone(), i.name.clone())),
                 );
-                best = Some((p.log_evidence, choice, p, key));
+                *slot = Some((p.log_evidence, choice, p, key));
             }
+        }
+        if best.is_none() {
+            best = best_dup;
         }
         let fp = prior_fingerprint(&info);
         let (st, pr) = (
@@ -3231,6 +3288,48 @@ mod tests {
                 );
                 checked += 1;
             }
+        }
+        assert_eq!(checked, 8);
+    }
+
+    /// Two v-f contacts are one contact twice only when vertex, normal and offset all
+    /// agree within the tolerance: moving any one of them by just over it (or a vertex
+    /// onto another face, `v2 = v1` on the wall) makes them distinct, just under it
+    /// does not, an f-v block in between is skipped by its own parameter count, and
+    /// a tolerance of 0 finds nothing.
+    #[test]
+    fn a_contact_counted_twice_is_found_within_the_tolerance_only() {
+        let (frac, l) = (0.01, 0.25);
+        let floor = [0.0, 0.0, 1.0, 0.68];
+        let block = |p: [f64; 3], f: [f64; 4]| [p[0], p[1], p[2], f[0], f[1], f[2], f[3]];
+        let v1 = [0.125, 0.125, -0.315];
+        let fv = EcKind::FaceVertex.model().n_params();
+        let mut checked = 0;
+        // (perturbation of the second contact: vertex, normal, offset; duplicate?)
+        let tilt = |t: f64| [t.sin(), 0.0, t.cos(), 0.68];
+        let cases: [([f64; 3], [f64; 4], bool); 8] = [
+            ([0.0; 3], floor, true),
+            ([0.99 * frac * l, 0.0, 0.0], floor, true),
+            ([1.01 * frac * l, 0.0, 0.0], floor, false),
+            ([0.0, 0.0, 0.0], tilt(0.99 * frac), true),
+            ([0.0, 0.0, 0.0], tilt(1.01 * frac), false),
+            ([0.0; 3], [0.0, 0.0, 1.0, 0.68 + 0.99 * frac * l], true),
+            ([0.0; 3], [0.0, 0.0, 1.0, 0.68 + 1.01 * frac * l], false),
+            ([0.0; 3], [-1.0, 0.0, 0.0, -1.0], false),
+        ];
+        for (dp, face, dup) in cases {
+            let p2 = [v1[0] + dp[0], v1[1] + dp[1], v1[2] + dp[2]];
+            let mut x: Vec<f64> = block(v1, floor).to_vec();
+            x.extend(vec![0.3; fv]);
+            x.extend(block(p2, face));
+            let kinds = [EcKind::VertexFace, EcKind::FaceVertex, EcKind::VertexFace];
+            assert_eq!(
+                duplicate_contacts(&kinds, &x, frac, l),
+                dup,
+                "second contact moved by {dp:?} onto {face:?}"
+            );
+            assert!(!duplicate_contacts(&kinds, &x, 0.0, l));
+            checked += 1;
         }
         assert_eq!(checked, 8);
     }
