@@ -233,7 +233,7 @@ pub struct EngineConfig {
     /// behaves as one contact, and every later moment about the edge raised
     /// alarms and spurious CF changes. Default 0.01 (2.5 mm for `l = 0.25 m`); 0
     /// turns the guard off. Over 800 runs (`pipeline_seeds -- 40 FIRST`, FIRST = 0,
-    /// 100, 200, 300) spurious CF changes 43 instead of 106, clean runs 669 instead
+    /// 100, 200, 300) spurious CF changes 38 instead of 106, clean runs 669 instead
     /// of 646; see the README.
     pub duplicate_tolerance: f64,
     /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
