@@ -17,9 +17,18 @@
 //! observed, and left in, it only tilts the new face (the cube's wall in CF4, whose
 //! tilt nothing else observes, started tens of degrees off and stayed there; over 40
 //! cube seeds the spurious CF changes went 24 → 4 without it).
+//!
+//! Where along its line of action the new vertex lies is what the first samples
+//! place worst: the pose equation separates the vertex's height along the normal from
+//! the face's offset by second-order effects only (V-B), and the fit's weak prior
+//! leaves the vertex near its start, the gripper origin's side of the line. When the
+//! new contact's normal lies within the friction cone of a face already known to a
+//! few millimetres, [`onto_known_face`] moves the vertex along that line onto the
+//! face: the explanation that the library's merge hypotheses (`f2 = f1`) then test,
+//! and a linearisation point at the right height for the friction directions.
 
-use crate::geometry::Sample;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
+use crate::geometry::{Pose, Sample};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4, Vector6};
 
 /// Inputs of the fit for one sample.
 pub struct FitSample<'a> {
@@ -40,6 +49,60 @@ pub struct Fit {
     pub d: f64,
     /// Whitened residual per sample (mean square).
     pub score: f64,
+}
+
+/// A face already in the model, in `{w}`: unit normal `n`, offset `d` (`n · x = d`)
+/// and the covariance of `(n, d)` (4 × 4, the selected model's).
+#[derive(Clone, Debug)]
+pub struct KnownFace {
+    /// Unit normal.
+    pub n: Vector3<f64>,
+    /// Offset (m).
+    pub d: f64,
+    /// Covariance of `(a, b, c, d)`.
+    pub cov: Matrix4<f64>,
+}
+
+/// The new vertex `p` (in `{g}`, fitted with unit normal `n` in `{w}`) moved along its
+/// line of action at `pose` onto the known face whose normal is nearest to `n`, among
+/// those within `max_angle` (rad) of it on which the moved point is known to
+/// `max_sigma` (m: the standard deviation of `n · x − d` there, from the face's
+/// covariance). `None` when no face qualifies.
+pub fn onto_known_face(
+    p: &Vector3<f64>,
+    n: &Vector3<f64>,
+    pose: &Pose,
+    faces: &[KnownFace],
+    max_angle: f64,
+    max_sigma: f64,
+) -> Option<Vector3<f64>> {
+    // The line of action in {g}: through p along the contact force's direction.
+    let u = pose.r.transpose() * n;
+    let mut best: Option<(f64, Vector3<f64>)> = None;
+    for f in faces {
+        let angle = f.n.dot(n).clamp(-1.0, 1.0).acos();
+        if angle.is_nan() || angle > max_angle {
+            continue;
+        }
+        // The line's direction along the face's normal: cos(angle), so at least
+        // cos(max_angle); a line nearly parallel to the face meets it nowhere near.
+        let den = f.n.dot(&(pose.r * u));
+        if den < 0.1 {
+            continue;
+        }
+        let lam = (f.d - f.n.dot(&pose.transform(p))) / den;
+        let q = p + u * lam;
+        let x = pose.transform(&q);
+        let j = Vector4::new(x[0], x[1], x[2], -1.0);
+        let var = (j.transpose() * f.cov * j)[0];
+        if !var.is_finite() || var.max(0.0).sqrt() > max_sigma {
+            continue;
+        }
+        if best.as_ref().is_none_or(|b| angle < b.0) {
+            best = Some((angle, q));
+        }
+    }
+    best.map(|b| b.1)
 }
 
 /// Non-negative least squares for the wrench coordinates (unilateral contacts,
@@ -274,5 +337,81 @@ mod tests {
             checked += 2;
         }
         assert_eq!(checked, 6);
+    }
+
+    /// Closed form: a vertex fitted on its line of action 30 cm short of the floor is
+    /// moved to where that line meets the floor (on the plane and on the line); a
+    /// face outside the friction cone, one known too loosely, or a fitted normal too
+    /// far from every face leaves it where it is; of two faces in the cone the
+    /// nearer in angle is taken.
+    #[test]
+    fn a_new_vertex_is_moved_along_its_line_onto_the_nearest_known_face() {
+        use crate::geometry::exp_so3;
+        let pose = Pose {
+            r: exp_so3(&Vector3::new(3.0, 0.2, -0.4)),
+            t: Vector3::new(0.4, -0.1, 1.0),
+        };
+        let tight = Matrix4::identity() * 1e-10;
+        let floor = KnownFace {
+            n: Vector3::z(),
+            d: 0.68,
+            cov: tight,
+        };
+        let wall = KnownFace {
+            n: -Vector3::x(),
+            d: -1.0,
+            cov: tight,
+        };
+        // A plane tilted 6° about x, through the same point of the floor.
+        let ramp_n = exp_so3(&Vector3::new(6f64.to_radians(), 0.0, 0.0)) * Vector3::z();
+        let on_floor = Vector3::new(0.7, 0.2, 0.68);
+        let ramp = KnownFace {
+            n: ramp_n,
+            d: ramp_n.dot(&on_floor),
+            cov: tight,
+        };
+        let (max_angle, max_sigma) = ((1.5f64 * 0.2).atan(), 0.005);
+        // The fitted normal, 2° off the floor's, tilted away from the ramp.
+        let n = exp_so3(&Vector3::new(-2f64.to_radians(), 0.0, 0.0)) * Vector3::z();
+        let u = pose.r.transpose() * n;
+        let q = pose.inverse_transform(&on_floor);
+        let p = q - u * 0.3;
+        let mut checked = 0;
+        for faces in [
+            vec![floor.clone()],
+            vec![wall.clone(), floor.clone(), ramp.clone()],
+        ] {
+            let got = onto_known_face(&p, &n, &pose, &faces, max_angle, max_sigma).unwrap();
+            assert!((got - q).norm() < 1e-12, "{got:?} vs {q:?}");
+            assert!((floor.n.dot(&pose.transform(&got)) - floor.d).abs() < 1e-12);
+            assert!((got - p).cross(&u).norm() < 1e-12);
+            checked += 1;
+        }
+        // The ramp alone is in the cone too: the point moves onto the ramp.
+        let got = onto_known_face(
+            &p,
+            &n,
+            &pose,
+            std::slice::from_ref(&ramp),
+            max_angle,
+            max_sigma,
+        )
+        .unwrap();
+        assert!((ramp.n.dot(&pose.transform(&got)) - ramp.d).abs() < 1e-12);
+        // None of these qualify.
+        let loose = KnownFace {
+            cov: Matrix4::from_diagonal(&Vector4::new(1e-10, 1e-10, 1e-10, 0.01)),
+            ..floor.clone()
+        };
+        let steep = exp_so3(&Vector3::new(20f64.to_radians(), 0.0, 0.0)) * Vector3::z();
+        for (faces, n) in [
+            (vec![wall.clone()], n),
+            (vec![loose], n),
+            (vec![floor.clone()], steep),
+        ] {
+            assert!(onto_known_face(&p, &n, &pose, &faces, max_angle, max_sigma).is_none());
+            checked += 1;
+        }
+        assert_eq!(checked, 5);
     }
 }
