@@ -8,7 +8,8 @@
 //! [--decide-after-transient never|rest|always] [--forced-wrench-test true|false]
 //! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
 //! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
-//! [--primitive-margin NATS] [--duplicate-tolerance FRAC]
+//! [--primitive-margin NATS] [--duplicate-tolerance FRAC] [--known-face-tolerance FRAC]
+//! [--restart-wald-quantile Q]
 //! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
@@ -23,8 +24,11 @@
 //! iteration cap (`ProjectionConfig::max_iterations`), the margin within which a
 //! trailing primitive model's reductions are compared (`EngineConfig::primitive_margin`)
 //! the tolerance of a contact counted twice (`EngineConfig::duplicate_tolerance`,
-//! 0 for none) and whether false alarms are judged at the unreduced estimate too
-//! (`EngineConfig::false_alarm_unreduced`).
+//! 0 for none), that of a known face a new contact starts on
+//! (`EngineConfig::known_face_tolerance`, 0 for none), the χ² probability below which
+//! a reduction is projected again from the unreduced estimate
+//! (`EngineConfig::restart_wald_quantile`, 0 for never) and whether false alarms are
+//! judged at the unreduced estimate too (`EngineConfig::false_alarm_unreduced`).
 //! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
 //! run's line, and with the environment variable `OUTLIERS` set so are its features
 //! outside their 95 % ellipsoid. A true
@@ -127,6 +131,12 @@ fn main() {
             }
             "duplicate-tolerance" => {
                 cfg.duplicate_tolerance = value.parse().expect("--duplicate-tolerance FRAC")
+            }
+            "restart-wald-quantile" => {
+                cfg.restart_wald_quantile = value.parse().expect("--restart-wald-quantile Q")
+            }
+            "known-face-tolerance" => {
+                cfg.known_face_tolerance = value.parse().expect("--known-face-tolerance FRAC")
             }
             "pose-row-window" => {
                 cfg.pose_row_window = value.parse().expect("--pose-row-window H")

@@ -5,7 +5,7 @@
 //! paper's e-f reduction (8 parameters), and the transition times.
 //!
 //! The first 20 seeds, each transition at most 6 samples after its transient, on all
-//! of them but one at most (measured: seed 13, see below).
+//! of them (seed 13 missed until `EngineConfig::known_face_tolerance`, see below).
 
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
@@ -15,15 +15,16 @@ use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
 
 ///
-/// Seed 13 is the one miss since the friction model's central differences
-/// (`EngineConfig::friction_lookahead`, which over 40 seeds on each of three ranges
-/// leaves 59 spurious CF changes of the four scenarios instead of 84): its e-f model
-/// is selected with v2 on the wrong side of v1 along the edge (x = 143 mm where the
-/// truth is −125 mm), where it would have to pull (its wrench coordinate about
-/// −330 N); the NMSKF then carries no load on v2, and a third floor contact is
-/// gained 190 samples later. Along the edge the wrench leaves the vertex's place free
-/// but for the friction moments, and those were taken at a linearisation point far
-/// from the floor (the new contact's initial fit, on a face tilted by 7°).
+/// Seed 13 was the one miss from the friction model's central differences
+/// (`EngineConfig::friction_lookahead`) until `EngineConfig::known_face_tolerance`:
+/// its e-f model was selected with v2 on the wrong side of v1 along the edge (x =
+/// 143 mm where the truth is −125 mm), where it would have to pull (its wrench
+/// coordinate about −330 N); the NMSKF then carried no load on v2, and a third floor
+/// contact was gained 190 samples later. Along the edge the wrench leaves the
+/// vertex's place free but for the friction moments, and those were taken at a
+/// linearisation point far from the floor (the new contact's initial fit). The new
+/// vertex now starts where its line of action meets the floor
+/// (`a_new_contact_on_a_known_face_starts_on_it`).
 #[test]
 fn contact_loss_sequence_is_recognised() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
@@ -90,7 +91,7 @@ fn contact_loss_sequence_is_recognised() {
         }
     }
     assert_eq!(checked, seeds.len());
-    assert!(missed.len() <= 1, "{missed:#?}");
+    assert!(missed.is_empty(), "{missed:#?}");
 }
 
 /// Issue 4 on `cube_in_corner`, seeds 0–19, no manual input: the recognised sequence
@@ -101,7 +102,9 @@ fn contact_loss_sequence_is_recognised() {
 /// false alarms resolved as the same CF are fine); and CF1–CF4 get the paper's H1
 /// parameter counts (V-B: 7, 8, 10, 15). Measured: all 20 seeds since the pose rows'
 /// window (`EngineConfig::pose_row_window`); without it 16 (seeds 0 and 16 took a
-/// spurious gain, seeds 3 and 10 another CF4 reduction).
+/// spurious gain, seeds 3 and 10 another CF4 reduction). Since
+/// `EngineConfig::known_face_tolerance` seed 3 needs `restart_wald_quantile` (see
+/// `a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again`).
 #[test]
 fn cube_in_corner_sequence_is_recognised() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
@@ -227,8 +230,8 @@ fn feature_ids_are_consecutive_across_false_alarms() {
 /// The reported covariances cover the simulator's truth (issue 4: the 2σ must be
 /// right): over 20 contact-loss seeds, each final vertex and face error lies inside
 /// the 95 % ellipsoid of its covariance (Mahalanobis² ≤ χ²₀.₉₅(3) = 7.81) on at least
-/// 17 of the seeds it is matched on, 19 or 20 (a calibrated covariance fails that with
-/// probability 1.6 % of 20, 7 % of 19). This holds
+/// 17 of the 20 seeds, and is matched on all of them (a calibrated covariance fails
+/// that with probability 1.6 %). This holds
 /// for `v2` too, whose position along the edge it shares with `v1` no pose ever
 /// reveals (the edge stays on the floor): its reported uncertainty there must be
 /// large, not the centimetre the measured poses' scatter lends the pose equations.
@@ -271,13 +274,13 @@ fn reported_covariances_cover_the_truth() {
             c.1 += 1;
         }
     }
-    // Every feature the scenario touches, on every seed but seed 13 at most (the
-    // sequence test's one miss, `contact_loss_sequence_is_recognised`: its v2, taken on
-    // the wrong side of v1, matches no true vertex there).
+    // Every feature the scenario touches, on every seed (seed 13's v2, taken on the
+    // wrong side of v1 before `EngineConfig::known_face_tolerance`, matched no true
+    // vertex).
     let ids: Vec<&str> = inside.keys().map(|k| k.as_str()).collect();
     assert_eq!(ids, ["f1", "f2", "v1", "v2", "v4"]);
     for (id, (ok, n)) in &inside {
-        assert!(*n >= 19, "{id} matched on {n} seeds");
+        assert_eq!(*n, 20, "{id} matched on {n} seeds");
         assert!(
             *ok >= 17,
             "{id}: inside its 95 % ellipsoid on {ok} of {n} seeds"
@@ -745,5 +748,101 @@ fn a_contact_counted_twice_is_not_selected() {
     assert!(
         d_off >= 3 && s_off >= s_on + 5,
         "without the guard: {s_off} spurious, {m_off} missed, {d_off} runs with a contact twice"
+    );
+}
+
+/// `EngineConfig::known_face_tolerance`: on `contact_loss` seeds 13, 234 and 237 the
+/// e-f vertex `v2` was first fitted on its line of action near the gripper origin's
+/// height, 30–40 cm off the floor. The friction directions taken there moved it to the
+/// wrong side of `v1` along the edge, where the sign constraint only pushes it
+/// further out (seed 234: +0.28 m, truth −0.125 m), and a spurious third floor
+/// contact followed on each seed (measured). Started where its line of action meets
+/// the floor, `v2` stays on the side of the truth, and each run is recognised without
+/// a spurious change.
+#[test]
+fn a_new_contact_on_a_known_face_starts_on_it() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    let off = EngineConfig {
+        known_face_tolerance: 0.0,
+        ..on
+    };
+    let mut checked = 0;
+    for seed in [13u64, 234, 237] {
+        let sim = simulate(&scenario("contact_loss").unwrap(), seed).unwrap();
+        let mut sides = Vec::new();
+        let mut spurious = Vec::new();
+        for (with_it, cfg) in [(false, &off), (true, &on)] {
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            spurious.push(seen.spurious.len());
+            let m = polyfeat::compare::match_features(&out.model, &sim.truth);
+            let pos = |truth_id: &str| {
+                let id = m.vertices.get(truth_id)?;
+                let v = out.model.object_vertices.iter().find(|v| &v.id == id)?;
+                Some(nalgebra::Vector3::from(v.position))
+            };
+            let t = |id: &str| nalgebra::Vector3::from(sim.truth.vertex(id).unwrap().position);
+            // The side of v1 along the true edge on which the estimated v2 lies.
+            let side = match (pos("v1"), pos("v2")) {
+                (Some(a), Some(b)) => (b - a).dot(&(t("v2") - t("v1"))),
+                _ => f64::NAN,
+            };
+            sides.push(side);
+            if with_it {
+                assert!(
+                    seen.transitions.iter().all(|t| t.1.is_some()),
+                    "seed {seed}: a transition missed"
+                );
+            }
+        }
+        assert!(
+            spurious[0] >= 1,
+            "seed {seed} without the start on the floor: {spurious:?}"
+        );
+        assert_eq!(spurious[1], 0, "seed {seed}: spurious changes with it");
+        assert!(
+            sides[1] > 0.0,
+            "seed {seed}: v2 on the wrong side of v1 ({sides:?})"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+/// `EngineConfig::restart_wald_quantile`: on `cube_in_corner` seed 3 the CF4
+/// reduction "v4 on the edge through v1 along ez" (true in the simulator: the cube's
+/// vertical edge) is satisfied by the unreduced model's estimate, yet its projection
+/// from the CF's last estimate converged 110 nats below that model. Without the
+/// second start from the unreduced estimate CF4 keeps 17 parameters; with it the
+/// paper's 15 (V-B).
+#[test]
+fn a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    let off = EngineConfig {
+        restart_wald_quantile: 0.0,
+        ..on
+    };
+    let sim = simulate(&scenario("cube_in_corner").unwrap(), 3).unwrap();
+    let mut counts = Vec::new();
+    for cfg in [&off, &on] {
+        let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+        let cf4: Vec<usize> = out
+            .model
+            .segments
+            .iter()
+            .filter(|s| s.kind != SegmentKind::Transient && s.formation == "face_face_vertex")
+            .map(|s| s.parameters)
+            .collect();
+        counts.push(cf4.last().copied());
+    }
+    assert_eq!(counts[1], Some(15), "with the second start: {counts:?}");
+    assert_ne!(
+        counts[0],
+        Some(15),
+        "without it (the case this guards): {counts:?}"
     );
 }

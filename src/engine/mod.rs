@@ -67,7 +67,7 @@ use crate::filter::{Constraints, FilterError, NoiseModel, PriorConfig};
 use crate::geometry::Sample;
 use crate::library::{HypRef, TemplateId, TransitionId, TransitionKind};
 use crate::model::EcKind;
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 use report::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 use std::collections::{BTreeMap, VecDeque};
@@ -236,6 +236,32 @@ pub struct EngineConfig {
     /// 100, 200, 300) spurious CF changes 38 instead of 106, clean runs 669 instead
     /// of 646; see the README.
     pub duplicate_tolerance: f64,
+    /// A contact gained while the CF has one contact, whose fitted normal lies
+    /// within the friction cone (`atan(1.5 μ)`, at least 3°) of that contact's face,
+    /// starts where its line of action meets that face, when the face is known there
+    /// to this fraction of the prior length scale `l` (the standard deviation of
+    /// `n · x − d` at that point under the selected model's covariance;
+    /// [`init::onto_known_face`]). The batch fit places the new vertex along its
+    /// line of action worst (V-B: height and offset separate at second order only);
+    /// left near the gripper origin's side, the friction directions of the new
+    /// contact were taken at the wrong height, and their moments put the vertex of an
+    /// edge on the wrong side of `v1`, where the sign constraint only pushes it
+    /// further out (`contact_loss` seed 234: `v2` at +0.28 m, truth −0.125 m; a
+    /// spurious third floor contact followed). Default 0.02 (5 mm for `l = 0.25 m`);
+    /// 0 turns it off. Over 800 runs (`pipeline_seeds -- 40 FIRST`, FIRST = 0, 100,
+    /// 200, 300): every `contact_loss` run clean (155 of 160 without), spurious CF
+    /// changes 27 instead of 38; see the README. Applied to gains with two or more
+    /// contacts already on the face too, it made f-f worse (38 spurious changes, 650
+    /// clean runs instead of 673): a third floor contact started on the floor lets
+    /// the unreduced model's copy of the floor wander along the height that yawing on
+    /// the floor leaves free (cube seed 5: f-f with 15 parameters instead of 10).
+    pub known_face_tolerance: f64,
+    /// A reduction that the unreduced model's estimate satisfies (Wald statistic of
+    /// its constraints there below this χ² probability's point) but whose projection
+    /// ends below the unreduced model's evidence is projected again from the
+    /// unreduced estimate (`Engine::restart_consistent_reductions`). Default 0.999;
+    /// 0 turns it off.
+    pub restart_wald_quantile: f64,
     /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
     /// model's estimate, and keep the more consistent of the two runs over the window
     /// (see `decide`). A wrong early reduction makes the wrench equation inconsistent
@@ -416,6 +442,8 @@ impl Default for EngineConfig {
             covariance_wrench_information: 0.0,
             vertex_prior_support: 7.0,
             duplicate_tolerance: 0.01,
+            known_face_tolerance: 0.02,
+            restart_wald_quantile: 0.999,
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
@@ -1195,6 +1223,80 @@ impl<'a> Engine<'a> {
         }
     }
 
+    /// The IEKF projection (eqs. 19–22) of one model from the start `x0`.
+    fn project_from(
+        &self,
+        cf: &Cf,
+        info: &Information,
+        cons: &[&Instance],
+        key: Option<&str>,
+        x0: &DVector<f64>,
+    ) -> Result<Projection, FilterError> {
+        let kinds = kinds_of(self.lib, cf.template);
+        let lift = CfLift::new(&kinds);
+        let norm = Normalisation::new(&kinds);
+        let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
+        let fp = prior_fingerprint(info);
+        let pn = key
+            .and_then(|k| cf.priors.get(k))
+            .and_then(|&(f, v)| (f == fp).then_some(v));
+        project_with_prior(info, &lift, &norm, &refs, x0, &self.cfg.projection, pn)
+    }
+
+    /// A reduction whose constraints the unreduced model's estimate satisfies within
+    /// its uncertainty (the Wald statistic `cᵀ(J P Jᵀ)⁺c` of the reduction's own
+    /// constraints at that estimate below [`EngineConfig::restart_wald_quantile`]'s
+    /// χ² point) should gain evidence over it (II-F: the Occam factor of the
+    /// parameters it removes). If its projection came out below the unreduced
+    /// model's, it converged to another local optimum of the curved lift, and it is
+    /// projected again from the unreduced estimate; the better of the two is kept.
+    /// (`cube_in_corner` seed 3: "v4 on the edge through v1 along ez" 110 nats below
+    /// the unreduced model whose estimate satisfies it.) `jobs[j].1`'s last instance
+    /// is the reduction (see `select_models`); `unreduced[pi]` is primitive `pi`'s job
+    /// without one.
+    fn restart_consistent_reductions(
+        &self,
+        cf: &Cf,
+        info: &Information,
+        jobs: &[(Option<String>, Vec<&Instance>)],
+        reduced: &[Option<usize>],
+        results: &mut [Result<Projection, FilterError>],
+    ) {
+        let q = self.cfg.restart_wald_quantile;
+        if q.is_nan() || q <= 0.0 {
+            return;
+        }
+        for j in 0..jobs.len() {
+            let Some(u) = reduced[j] else {
+                continue;
+            };
+            let Ok(pu) = &results[u] else {
+                continue;
+            };
+            let below = match &results[j] {
+                Ok(p) => p.log_evidence < pu.log_evidence,
+                Err(_) => true,
+            };
+            let Some(red) = jobs[j].1.last() else {
+                continue;
+            };
+            if !below || !wald_consistent(*red as &dyn Constraints, &pu.x, &pu.cov, q) {
+                continue;
+            }
+            let x0 = pu.x.clone();
+            let Ok(p) = self.project_from(cf, info, &jobs[j].1, jobs[j].0.as_deref(), &x0) else {
+                continue;
+            };
+            let better = match &results[j] {
+                Ok(old) => p.log_evidence > old.log_evidence,
+                Err(_) => true,
+            };
+            if better {
+                results[j] = Ok(p);
+            }
+        }
+    }
+
     /// [`Engine::evaluate_all`], projecting once per distinct manifold: reductions on
     /// one primitive model that constrain the same manifold (a vertex in the plane
     /// through v1, v2 or v3 perpendicular to ez, once the three lie in that plane) get
@@ -1470,7 +1572,22 @@ impl<'a> Engine<'a> {
             }
         }
         cf.skipped = skipped;
-        let results = self.evaluate_distinct(cf, &post, &info, &jobs, &meta);
+        let mut results = self.evaluate_distinct(cf, &post, &info, &jobs, &meta);
+        // Each reduced job's unreduced job on the same primitive.
+        let is_reduction = |&(pi, ri): &(usize, Option<usize>)| {
+            ri.and_then(|ri| red_sets[pi][ri].as_ref())
+                .is_some_and(|(_, inst)| !inst.is_empty())
+        };
+        let reduced: Vec<Option<usize>> = meta
+            .iter()
+            .map(|mj| {
+                if !is_reduction(mj) {
+                    return None;
+                }
+                meta.iter().position(|mk| mk.0 == mj.0 && !is_reduction(mk))
+            })
+            .collect();
+        self.restart_consistent_reductions(cf, &info, &jobs, &reduced, &mut results);
         let kinds = kinds_of(self.lib, t);
         let gained = cf
             .origin
@@ -3059,17 +3176,123 @@ fn new_contact_prior(
         eng.cfg.prior.sigma_p(),
     );
     let fit = fit?;
-    let (p, n) = (fit.p, fit.n);
     let s = &samples[buf[0]];
+    let (mut p, n) = (fit.p, fit.n);
+    if blocks.len() == 1 && eng.cfg.known_face_tolerance > 0.0 {
+        let faces = known_faces(snap);
+        let max_angle = (1.5 * eng.cfg.friction).atan().max(3f64.to_radians());
+        let max_sigma = eng.cfg.known_face_tolerance * eng.cfg.prior.length_scale;
+        if let Some(q) = init::onto_known_face(&p, &n, &s.pose, &faces, max_angle, max_sigma) {
+            p = q;
+        }
+    }
     let d = n.dot(&s.pose.transform(&p));
     let x = DVector::from_vec(vec![p[0], p[1], p[2], n[0], n[1], n[2], d]);
     Some((x, cov))
+}
+
+/// Whether the estimate `x` (covariance `cov`) satisfies `red`'s constraints within
+/// its uncertainty: the Wald statistic `cᵀ(J P Jᵀ)⁺c` at most the χ² point of
+/// probability `q` with rank(`J P Jᵀ`) degrees of freedom, and no residual beyond
+/// 1e-6 where `J P Jᵀ` has none (a constraint on what the estimate holds fixed).
+fn wald_consistent(red: &dyn Constraints, x: &DVector<f64>, cov: &DMatrix<f64>, q: f64) -> bool {
+    let (m, n) = (red.len(), x.len());
+    if m == 0 || cov.nrows() != n || cov.ncols() != n {
+        return false;
+    }
+    let mut res = vec![0.0; m];
+    let mut jac = vec![0.0; m * n];
+    red.eval(x.as_slice(), &mut res, &mut jac);
+    if res.iter().chain(&jac).any(|v| !v.is_finite()) || cov.iter().any(|v| !v.is_finite()) {
+        return false;
+    }
+    let j = DMatrix::from_row_slice(m, n, &jac);
+    let s = &j * cov * j.transpose();
+    let eig = ((&s + s.transpose()) * 0.5).symmetric_eigen();
+    let max = eig.eigenvalues.amax();
+    let c = eig.eigenvectors.transpose() * DVector::from_vec(res);
+    let (mut stat, mut rank) = (0.0, 0);
+    for (lam, v) in eig.eigenvalues.iter().zip(c.iter()) {
+        if *lam > 1e-12 * max && *lam > 0.0 {
+            stat += v * v / lam;
+            rank += 1;
+        } else if v.abs() > 1e-6 {
+            return false;
+        }
+    }
+    stat <= crate::filter::consistency::chi2_quantile(q, rank)
+}
+
+/// The v-f faces of the CF's selected model, with their covariances
+/// ([`init::onto_known_face`]); none before a model is selected.
+fn known_faces(cf: &Cf) -> Vec<init::KnownFace> {
+    let Some(last) = cf.last.as_ref() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    let mut off = 0;
+    for b in cf.nmskf.blocks() {
+        let o = off;
+        off += b.kind.model().n_params();
+        if b.kind != EcKind::VertexFace
+            || last.x.len() < off
+            || last.cov.nrows() < off
+            || last.cov.ncols() < off
+        {
+            continue;
+        }
+        let nf = Vector3::new(last.x[o + 3], last.x[o + 4], last.x[o + 5]);
+        let norm = nf.norm();
+        if norm.is_nan() || norm <= 1e-9 {
+            continue;
+        }
+        out.push(init::KnownFace {
+            n: nf / norm,
+            d: last.x[o + 6] / norm,
+            cov: last.cov.fixed_view::<4, 4>(o + 3, o + 3).into_owned(),
+        });
+    }
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::Pose;
+
+    /// The Wald test of a reduction against closed form: `x₀ = x₁` at `x = (1, 1 + δ)`
+    /// with covariance diag(σ₀², σ₁²) has the statistic `δ² / (σ₀² + σ₁²)`, one
+    /// degree of freedom; a residual where the covariance has no spread is a
+    /// violation whatever its size against the rest.
+    #[test]
+    fn the_wald_test_of_a_reduction_matches_closed_form() {
+        let eq = crate::filter::Equalities(vec![(0, 1)]);
+        let (s0, s1) = (2e-3, 1e-3);
+        let cov = DMatrix::from_diagonal(&DVector::from_vec(vec![s0 * s0, s1 * s1, 1.0]));
+        let q = 0.999;
+        let limit = crate::filter::consistency::chi2_quantile(q, 1);
+        let at = |stat: f64| {
+            let delta = (stat * (s0 * s0 + s1 * s1)).sqrt();
+            DVector::from_vec(vec![1.0, 1.0 + delta, 0.0])
+        };
+        let mut checked = 0;
+        for f in [0.0, 0.5, 0.95, 0.999] {
+            assert!(wald_consistent(&eq, &at(f * limit), &cov, q), "{f}");
+            checked += 1;
+        }
+        for f in [1.001, 1.1, 4.0, 100.0] {
+            assert!(!wald_consistent(&eq, &at(f * limit), &cov, q), "{f}");
+            checked += 1;
+        }
+        assert_eq!(checked, 8);
+        // No spread along x₀ − x₁: only an exact equality passes.
+        let fixed = DMatrix::from_diagonal(&DVector::from_vec(vec![0.0, 0.0, 1.0]));
+        let x = |d: f64| DVector::from_vec(vec![1.0, 1.0 + d, 0.0]);
+        assert!(wald_consistent(&eq, &x(0.0), &fixed, q));
+        assert!(!wald_consistent(&eq, &x(1e-3), &fixed, q));
+        // Shapes that do not match are not consistent (never a panic).
+        assert!(!wald_consistent(&eq, &x(0.0), &DMatrix::zeros(2, 2), q));
+    }
 
     /// [`Undo`] rebuilds, to the bit, the CF that a copy before every update would
     /// have kept: over CF1 of `cube_in_corner`, with re-linearisations (changes other
