@@ -9,7 +9,7 @@
 //! [--project-pose true|false] [--pose-row-window H] [--sign-update equality|moment]
 //! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
 //! [--primitive-margin NATS] [--duplicate-tolerance FRAC] [--known-face-tolerance FRAC]
-//! [--restart-wald-quantile Q]
+//! [--restart-wald-quantile Q] [--second-start unconverged|transitions|always]
 //! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
@@ -27,7 +27,9 @@
 //! 0 for none), that of a known face a new contact starts on
 //! (`EngineConfig::known_face_tolerance`, 0 for none), the χ² probability below which
 //! a reduction is projected again from the unreduced estimate
-//! (`EngineConfig::restart_wald_quantile`, 0 for never) and whether false alarms are
+//! (`EngineConfig::restart_wald_quantile`, 0 for never), when a projection is also
+//! started from the NMSKF mean (`EngineConfig::second_start`) and whether
+//! false alarms are
 //! judged at the unreduced estimate too (`EngineConfig::false_alarm_unreduced`).
 //! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
 //! run's line, and with the environment variable `OUTLIERS` set so are its features
@@ -54,7 +56,7 @@
 use polyfeat::compare::{fig5_rows, mahalanobis2, match_features, transitions_seen};
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
-use polyfeat::engine::{run, EngineConfig, TransientDecision};
+use polyfeat::engine::{run, EngineConfig, SecondStart, TransientDecision};
 use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
@@ -131,6 +133,14 @@ fn main() {
             }
             "duplicate-tolerance" => {
                 cfg.duplicate_tolerance = value.parse().expect("--duplicate-tolerance FRAC")
+            }
+            "second-start" => {
+                cfg.second_start = match value.as_str() {
+                    "unconverged" => SecondStart::Unconverged,
+                    "transitions" => SecondStart::Transitions,
+                    "always" => SecondStart::Always,
+                    _ => panic!("--second-start unconverged|transitions|always"),
+                }
             }
             "restart-wald-quantile" => {
                 cfg.restart_wald_quantile = value.parse().expect("--restart-wald-quantile Q")

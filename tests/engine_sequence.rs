@@ -9,7 +9,7 @@
 
 use polyfeat::compile::load_library;
 use polyfeat::engine::report::SegmentKind;
-use polyfeat::engine::{run, EngineConfig, TransientDecision};
+use polyfeat::engine::{run, EngineConfig, SecondStart, TransientDecision};
 use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
@@ -104,7 +104,8 @@ fn contact_loss_sequence_is_recognised() {
 /// window (`EngineConfig::pose_row_window`); without it 16 (seeds 0 and 16 took a
 /// spurious gain, seeds 3 and 10 another CF4 reduction). Since
 /// `EngineConfig::known_face_tolerance` seed 3 needs `restart_wald_quantile` (see
-/// `a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again`).
+/// `a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again`) or the
+/// second start of `EngineConfig::second_start`.
 #[test]
 fn cube_in_corner_sequence_is_recognised() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
@@ -821,7 +822,12 @@ fn a_new_contact_on_a_known_face_starts_on_it() {
 fn a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let on = EngineConfig::from_library(&lib);
+    // The second start from the NMSKF mean at transitions finds the optimum too: off
+    // here, to see the restart alone.
+    let on = EngineConfig {
+        second_start: SecondStart::Unconverged,
+        ..EngineConfig::from_library(&lib)
+    };
     let off = EngineConfig {
         restart_wald_quantile: 0.0,
         ..on
@@ -845,4 +851,42 @@ fn a_consistent_reduction_stuck_below_the_unreduced_model_is_projected_again() {
         Some(15),
         "without it (the case this guards): {counts:?}"
     );
+}
+
+/// `EngineConfig::second_start`: every model compared after a detection is projected
+/// from the CF's last estimate and from the unlifted NMSKF mean, the better kept. On
+/// `cube_in_corner` seed 100 and `cube_rotated_grasp` seed 23 the projections from
+/// the last estimate alone (`SecondStart::Unconverged`, the default until session 29)
+/// took the CF4 and CF5 gains late, with two spurious CF changes; with the second
+/// start the runs are clean (found against the simulator's truth).
+#[test]
+fn models_compared_at_a_detection_are_projected_from_the_nmskf_mean_too() {
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    assert_eq!(on.second_start, SecondStart::Transitions, "the default");
+    let off = EngineConfig {
+        second_start: SecondStart::Unconverged,
+        ..on
+    };
+    let mut checked = 0;
+    for (name, seed) in [("cube_in_corner", 100u64), ("cube_rotated_grasp", 23)] {
+        let sim = simulate(&scenario(name).unwrap(), seed).unwrap();
+        let mut spurious = Vec::new();
+        for cfg in [&off, &on] {
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = polyfeat::compare::transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            spurious.push(seen.spurious.len());
+            if cfg.second_start == SecondStart::Transitions {
+                assert!(
+                    seen.transitions.iter().all(|t| t.1.is_some()),
+                    "{name} seed {seed}: a transition missed"
+                );
+            }
+        }
+        assert!(spurious[0] >= 1, "{name} seed {seed} without: {spurious:?}");
+        assert_eq!(spurious[1], 0, "{name} seed {seed} with the second start");
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
 }

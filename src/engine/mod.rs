@@ -76,6 +76,19 @@ use std::collections::{BTreeMap, VecDeque};
 /// tight against every posterior uncertainty here, loose enough to keep `P` invertible.
 const FACE_TIE_STD: f64 = 1e-4;
 
+/// When the IEKF projection of a model is also started from the unlifted NMSKF mean
+/// ([`EngineConfig::second_start`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SecondStart {
+    /// Only when the projection from the CF's last estimate did not converge.
+    Unconverged,
+    /// Also for every model compared after a detection (not the periodic
+    /// re-comparisons while a CF lasts).
+    Transitions,
+    /// For every model compared.
+    Always,
+}
+
 /// Settings of the pipeline. [`EngineConfig::from_library`] takes the priors and
 /// statistical settings the library declares.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -262,6 +275,18 @@ pub struct EngineConfig {
     /// unreduced estimate (`Engine::restart_consistent_reductions`). Default 0.999;
     /// 0 turns it off.
     pub restart_wald_quantile: f64,
+    /// When a model compared is projected also from the unlifted NMSKF mean besides
+    /// the CF's last estimate, the better kept (`Engine::evaluate`): the IEKF
+    /// projection (eqs. 19–22) on the curved lift has local optima, and after a
+    /// detection the last estimate is the previous CF's. Default
+    /// [`SecondStart::Transitions`] since session 29: over 800 runs
+    /// (`pipeline_seeds -- 40 FIRST`, FIRST = 0, 100, 200, 300) 21 spurious CF changes
+    /// instead of 27, 678 clean runs instead of 673, 3550 transitions within 6
+    /// samples after the transient instead of 3544, features covered 93.5 % instead
+    /// of 93.3 %; [`SecondStart::Always`] 23, 677, 3549 and 93.4 %. The bench run
+    /// (`cargo bench --bench pipeline`) takes 0.37 s instead of 0.30 s (0.38 s
+    /// always).
+    pub second_start: SecondStart,
     /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
     /// model's estimate, and keep the more consistent of the two runs over the window
     /// (see `decide`). A wrong early reduction makes the wrench equation inconsistent
@@ -444,6 +469,7 @@ impl Default for EngineConfig {
             duplicate_tolerance: 0.01,
             known_face_tolerance: 0.02,
             restart_wald_quantile: 0.999,
+            second_start: SecondStart::Transitions,
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
@@ -1173,6 +1199,7 @@ impl<'a> Engine<'a> {
         info: &Information,
         cons: &[&Instance],
         key: Option<&str>,
+        both_starts: bool,
     ) -> Result<Projection, FilterError> {
         let kinds = kinds_of(self.lib, cf.template);
         let lift = CfLift::new(&kinds);
@@ -1206,7 +1233,7 @@ impl<'a> Engine<'a> {
         // A second start from the unlifted NMSKF mean guards against a stale start.
         let alt = unlift(&kinds, &post_lin.mu, &post_lin.lin);
         match first {
-            Ok(p) if p.converged => Ok(p),
+            Ok(p) if p.converged && !both_starts => Ok(p),
             _ => {
                 let second = project(&alt);
                 match (first, second) {
@@ -1309,6 +1336,7 @@ impl<'a> Engine<'a> {
         info: &Information,
         jobs: &[(Option<String>, Vec<&Instance>)],
         meta: &[(usize, Option<usize>)],
+        both_starts: bool,
     ) -> Vec<Result<Projection, FilterError>> {
         let kinds = kinds_of(self.lib, cf.template);
         let norm = Normalisation::new(&kinds);
@@ -1340,7 +1368,14 @@ impl<'a> Engine<'a> {
                     let cell = &cells[distinct.len() - 1];
                     let job = &jobs[j];
                     scope.spawn(move |_| {
-                        let _ = cell.set(self.evaluate(cf, post, info, &job.1, job.0.as_deref()));
+                        let _ = cell.set(self.evaluate(
+                            cf,
+                            post,
+                            info,
+                            &job.1,
+                            job.0.as_deref(),
+                            both_starts,
+                        ));
                     });
                     distinct.len() - 1
                 }));
@@ -1368,10 +1403,11 @@ impl<'a> Engine<'a> {
         post: &LiftedPosterior,
         info: &Information,
         jobs: &[(Option<String>, Vec<&Instance>)],
+        both_starts: bool,
     ) -> Vec<Result<Projection, FilterError>> {
         use rayon::prelude::*;
         jobs.par_iter()
-            .map(|(key, cons)| self.evaluate(cf, post, info, cons, key.as_deref()))
+            .map(|(key, cons)| self.evaluate(cf, post, info, cons, key.as_deref(), both_starts))
             .collect()
     }
 
@@ -1382,6 +1418,11 @@ impl<'a> Engine<'a> {
     /// re-comparisons while the CF lasts, which may leave distant models out
     /// ([`EngineConfig::reselect_skip_margin`]).
     fn select_models(&mut self, cf: &mut Cf, at: usize, periodic: bool) -> Result<(), FilterError> {
+        let both_starts = match self.cfg.second_start {
+            SecondStart::Unconverged => false,
+            SecondStart::Transitions => !periodic,
+            SecondStart::Always => true,
+        };
         if cf.nmskf.n_contacts() == 0 {
             return Ok(());
         }
@@ -1440,7 +1481,7 @@ impl<'a> Engine<'a> {
                     (prim.as_ref().map(|(_, inst)| inst.name.clone()), cons)
                 })
                 .collect();
-            let results = self.evaluate_all(cf, &post, &info, &jobs);
+            let results = self.evaluate_all(cf, &post, &info, &jobs, both_starts);
             for (j, ((key, _), res)) in jobs.into_iter().zip(results).enumerate() {
                 if let Ok(p) = res {
                     if let Some(k) = key {
@@ -1572,7 +1613,7 @@ impl<'a> Engine<'a> {
             }
         }
         cf.skipped = skipped;
-        let mut results = self.evaluate_distinct(cf, &post, &info, &jobs, &meta);
+        let mut results = self.evaluate_distinct(cf, &post, &info, &jobs, &meta, both_starts);
         // Each reduced job's unreduced job on the same primitive.
         let is_reduction = |&(pi, ri): &(usize, Option<usize>)| {
             ri.and_then(|ri| red_sets[pi][ri].as_ref())
@@ -1743,7 +1784,8 @@ impl<'a> Engine<'a> {
         let selected = self.selected_instances(cf);
         let cons: Vec<&Instance> = selected.iter().collect();
         let key = cf.selected_key.clone();
-        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, key.as_deref()) {
+        let both_starts = self.cfg.second_start == SecondStart::Always;
+        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, key.as_deref(), both_starts) {
             if let Some(k) = key {
                 let fp = prior_fingerprint(&info);
                 std::sync::Arc::make_mut(&mut cf.priors)
@@ -1767,7 +1809,8 @@ impl<'a> Engine<'a> {
         let info = weighted_information(&self.cfg, &post)?;
         let unreduced = self.model_instances(cf, false);
         let cons: Vec<&Instance> = unreduced.iter().collect();
-        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None) {
+        let both_starts = self.cfg.second_start == SecondStart::Always;
+        if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None, both_starts) {
             self.relinearise(cf, &p.x);
         }
         Ok(())
