@@ -10,6 +10,7 @@
 //! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
 //! [--primitive-margin NATS] [--duplicate-tolerance FRAC] [--known-face-tolerance FRAC]
 //! [--restart-wald-quantile Q] [--second-start unconverged|transitions|always]
+//! [--selection-margin NATS]
 //! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
@@ -28,7 +29,9 @@
 //! (`EngineConfig::known_face_tolerance`, 0 for none), the χ² probability below which
 //! a reduction is projected again from the unreduced estimate
 //! (`EngineConfig::restart_wald_quantile`, 0 for never), when a projection is also
-//! started from the NMSKF mean (`EngineConfig::second_start`) and whether
+//! started from the NMSKF mean (`EngineConfig::second_start`), the margin within which
+//! the most general model is selected when a CF closes
+//! (`EngineConfig::selection_margin`) and whether
 //! false alarms are
 //! judged at the unreduced estimate too (`EngineConfig::false_alarm_unreduced`).
 //! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
@@ -133,6 +136,9 @@ fn main() {
             }
             "duplicate-tolerance" => {
                 cfg.duplicate_tolerance = value.parse().expect("--duplicate-tolerance FRAC")
+            }
+            "selection-margin" => {
+                cfg.selection_margin = value.parse().expect("--selection-margin NATS")
             }
             "second-start" => {
                 cfg.second_start = match value.as_str() {

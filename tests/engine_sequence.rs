@@ -613,8 +613,8 @@ fn a_decision_after_a_transient_judges_the_same_cf_on_its_wrench_rows() {
 
 /// A segment's `log_evidence` lists the models of its CF's last comparison only: log
 /// evidences over different data are not Bayes factors. On `tilted_box` seed 0 the
-/// primitive `TR3-H1` ends CF4 trailing `v4 = v1` by more than
-/// `EngineConfig::primitive_margin`, so its reductions are not compared at the end;
+/// primitive `TR3-H1` ends CF4 trailing `v4 = v1` by more than a
+/// `EngineConfig::primitive_margin` of 10 nats, so its reductions are not compared at the end;
 /// they were listed before with the evidence of their last comparison, about 1000
 /// samples earlier and 4770 nats lower, which read as a decisive rejection. On the
 /// cube, where `TR3-H1` is selected, its reductions are compared and listed.
@@ -622,7 +622,12 @@ fn a_decision_after_a_transient_judges_the_same_cf_on_its_wrench_rows() {
 fn log_evidences_are_those_of_one_comparison() {
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
-    let cfg = EngineConfig::from_library(&lib);
+    // The margin of 10 nats (the default until session 29; TR3-H1 trails by 14 there,
+    // within the default's 20).
+    let cfg = EngineConfig {
+        primitive_margin: 10.0,
+        ..EngineConfig::from_library(&lib)
+    };
     let cf4 = |name: &str| {
         let sim = simulate(&scenario(name).unwrap(), 0).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
@@ -889,4 +894,53 @@ fn models_compared_at_a_detection_are_projected_from_the_nmskf_mean_too() {
         checked += 1;
     }
     assert_eq!(checked, 2);
+}
+
+/// `EngineConfig::selection_margin` and `primitive_margin`: on `tilted_box` (the
+/// scenario no setting was chosen on) CF4's wall contact is v4, on the vertical
+/// edge through v1 12 cm below it, and no motion of f-f + v-f tells the contact's
+/// height along the floor normal (V-B: the pose moves it at one height; the floor's
+/// normal forces absorb the wrench's). `v4 = v1` then beats the true edge model by
+/// about 2 nats, and pins the skew wall through v1's trace, 14 mm off the true wall
+/// where the covariance allows 1 mm. Selecting, of the models within 3 nats of the
+/// best, the most general at the comparison that closes a CF, with the general
+/// primitive's reductions compared within 20 nats, the wall is covered by its 95 %
+/// ellipsoid on most seeds (against the simulator's truth).
+#[test]
+fn a_reduction_the_evidence_cannot_tell_is_not_taken_for_knowledge() {
+    use polyfeat::compare::mahalanobis2 as m2;
+    let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
+        .expect("shipped library loads");
+    let on = EngineConfig::from_library(&lib);
+    let off = EngineConfig {
+        selection_margin: 0.0,
+        primitive_margin: 10.0,
+        ..on
+    };
+    let mut covered = [0usize; 2];
+    let mut checked = 0;
+    for seed in 0..10u64 {
+        let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
+        for (k, cfg) in [&off, &on].into_iter().enumerate() {
+            let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
+            let m = polyfeat::compare::match_features(&out.model, &sim.truth);
+            let Some(ef) = m.faces.get("f2") else {
+                continue;
+            };
+            let t = sim.truth.face("f2").unwrap();
+            let f = out
+                .model
+                .environment_faces
+                .iter()
+                .find(|f| &f.id == ef)
+                .unwrap();
+            let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
+            e.push(f.offset - t.offset);
+            covered[k] += usize::from(m2(&e, &f.covariance) <= 7.81);
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 10);
+    assert!(covered[0] <= 3, "without: the wall covered on {covered:?}");
+    assert!(covered[1] >= 8, "with: the wall covered on {covered:?}");
 }

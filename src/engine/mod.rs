@@ -135,7 +135,12 @@ pub struct EngineConfig {
     pub reselect_skip_margin: f64,
     /// After a transition the reductions are compared on top of the two most
     /// plausible primitive models (TR tests, then F tests); the second only when it
-    /// trails the first by at most this many nats (a Bayes factor of e¹⁰ is decisive).
+    /// trails the first by at most this many nats. 20 since session 29 (10 before): a
+    /// reduction that pins a vertex's two well-determined coordinates gains about
+    /// 11 nats of Occam factor (`ln(l / σ)` each at `l = 0.25 m`, `σ ≈ 1 mm`), so a
+    /// general primitive trailing by 14 (`tilted_box` CF4's `TR3-H1` behind
+    /// `v4 = v1`) can carry a reduction within [`EngineConfig::selection_margin`] of
+    /// the best.
     pub primitive_margin: f64,
     /// Smallest force (N) that defines a new contact's direction.
     pub min_contact_force: f64,
@@ -287,6 +292,21 @@ pub struct EngineConfig {
     /// (`cargo bench --bench pipeline`) takes 0.37 s instead of 0.30 s (0.38 s
     /// always).
     pub second_start: SecondStart,
+    /// At the comparison that closes a CF (at the transition out of it, or the end of
+    /// the demonstration), of the models whose log evidence lies within this many
+    /// nats of the best, the one with the most parameters is selected (0: the best);
+    /// while the CF lasts the best one is. A reduction the evidence does not support
+    /// strongly (Kass and Raftery's "strong" begins at `ln B = 3`) pins what the
+    /// motion left free, and its covariance then holds it as knowledge: on
+    /// `tilted_box` `v4 = v1` beat the true "v4 on the edge through v1 along ez" by
+    /// 2 nats and put the skew wall 14 mm off where its covariance allowed 1 mm.
+    /// Default 3 since session 29, with `primitive_margin` 20: over 800 runs
+    /// (`pipeline_seeds -- 40 FIRST`, FIRST = 0, 100, 200, 300) features inside their
+    /// 95 % ellipsoid 96.1 % instead of 93.5 % (`tilted_box`'s wall 151 of 160
+    /// instead of 36), spurious CF changes 21 and clean runs 677 (21, 678). Applied
+    /// at every comparison it raised the spurious changes to 30 (a more general CF4
+    /// let a second wall contact in).
+    pub selection_margin: f64,
     /// Judge a false alarm also with the same CF's NMSKF linearised at its unreduced
     /// model's estimate, and keep the more consistent of the two runs over the window
     /// (see `decide`). A wrong early reduction makes the wrench equation inconsistent
@@ -454,7 +474,7 @@ impl Default for EngineConfig {
             min_gain_novelty: 0.05,
             reevaluate_growth: 0.5,
             reselect_skip_margin: 10.0,
-            primitive_margin: 10.0,
+            primitive_margin: 20.0,
             min_contact_force: 1.0,
             friction: 0.2,
             second_order: false,
@@ -470,6 +490,7 @@ impl Default for EngineConfig {
             known_face_tolerance: 0.02,
             restart_wald_quantile: 0.999,
             second_start: SecondStart::Transitions,
+            selection_margin: 3.0,
             false_alarm_unreduced: true,
             decide_after_transient: TransientDecision::AtRest,
             forced_wrench_test: true,
@@ -929,6 +950,8 @@ struct Engine<'a> {
     model_vertices: BTreeMap<String, VertexReport>,
     model_faces: BTreeMap<String, FaceReport>,
     model_created: Vec<Created>,
+    /// Set while the comparison that closes a CF runs ([`EngineConfig::selection_margin`]).
+    closing: bool,
 }
 
 /// The data information of a CF's posterior as the engine's projections weigh it:
@@ -1457,8 +1480,8 @@ impl<'a> Engine<'a> {
         let mut evidence = BTreeMap::new();
         let mut starts: Vec<(String, DVector<f64>, f64)> = Vec::new();
         type Choice = (Option<(Selected, String)>, Option<(Selected, String)>);
-        let mut best: Option<(f64, Choice, Projection, String)> = None;
-        let mut best_dup: Option<(f64, Choice, Projection, String)> = None;
+        let mut best: Vec<(f64, Choice, Projection, String)> = Vec::new();
+        let mut best_dup: Vec<(f64, Choice, Projection, String)> = Vec::new();
         // Keep the two most plausible primitive models (without reduction), the second
         // only within `primitive_margin` of the first, and compare the reductions on
         // top of those only.
@@ -1668,18 +1691,24 @@ impl<'a> Engine<'a> {
                 self.cfg.duplicate_tolerance,
                 self.cfg.prior.length_scale,
             );
-            let slot = if distinct { &mut best } else { &mut best_dup };
-            if supported && novel && slot.as_ref().is_none_or(|b| p.log_evidence > b.0) {
+            let pool = if distinct { &mut best } else { &mut best_dup };
+            if supported && novel {
                 let choice: Choice = (
                     prim.as_ref().map(|(s, i)| (s.clone(), i.name.clone())),
                     red.map(|(s, i)| (s.clone(), i.name.clone())),
                 );
-                *slot = Some((p.log_evidence, choice, p, key));
+                pool.push((p.log_evidence, choice, p, key));
             }
         }
-        if best.is_none() {
+        if best.is_empty() {
             best = best_dup;
         }
+        let margin = if self.closing {
+            self.cfg.selection_margin
+        } else {
+            0.0
+        };
+        let best = most_general_within(best, margin, |c| (c.0, c.2.n_params));
         let fp = prior_fingerprint(&info);
         let (st, pr) = (
             std::sync::Arc::make_mut(&mut cf.starts),
@@ -2286,6 +2315,7 @@ pub fn run(
         model_vertices: BTreeMap::new(),
         model_faces: BTreeMap::new(),
         model_created: Vec::new(),
+        closing: false,
     };
     let noise = cfg.filter_noise();
     let mut ncfg = NmskfConfig::new(noise);
@@ -2401,7 +2431,10 @@ pub fn run(
             // Close the old CF's record at its restored state (a false alarm keeps it).
             let mut old = snap.clone();
             if !same {
-                eng.select_models(&mut old, det, false)?;
+                eng.closing = true;
+                let r = eng.select_models(&mut old, det, false);
+                eng.closing = false;
+                r?;
             }
             let rec = eng.record(&old);
             if same {
@@ -2523,7 +2556,10 @@ pub fn run(
             trace[ks].nis = info.nis;
             decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
         }
-        eng.select_models(&mut c, det, false)?;
+        eng.closing = true;
+        let r = eng.select_models(&mut c, det, false);
+        eng.closing = false;
+        r?;
         for l in labels.iter_mut() {
             if *l == Label::Cf(usize::MAX) {
                 *l = Label::Cf(idx);
@@ -2532,7 +2568,10 @@ pub fn run(
         let rec = eng.record(&c);
         records.push(rec);
     } else {
-        eng.select_models(&mut cf, samples.len() - 1, false)?;
+        eng.closing = true;
+        let r = eng.select_models(&mut cf, samples.len() - 1, false);
+        eng.closing = false;
+        r?;
         let rec = eng.record(&cf);
         records.push(rec);
     }
@@ -3234,6 +3273,38 @@ fn new_contact_prior(
     Some((x, cov))
 }
 
+/// The candidate to select ([`EngineConfig::selection_margin`]): of those whose log
+/// evidence lies within `margin` nats of the best, the one with the most parameters
+/// (the best among those); the best for `margin = 0`. `score` gives a candidate's
+/// (log evidence, parameter count); non-finite evidences are never selected.
+fn most_general_within<T>(
+    cands: Vec<T>,
+    margin: f64,
+    score: impl Fn(&T) -> (f64, usize),
+) -> Option<T> {
+    let top = cands
+        .iter()
+        .map(|c| score(c).0)
+        .filter(|e| e.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let floor = top - margin.max(0.0);
+    let mut out: Option<T> = None;
+    for c in cands {
+        let (e, n) = score(&c);
+        if !e.is_finite() || e < floor {
+            continue;
+        }
+        let better = out.as_ref().is_none_or(|b| {
+            let (be, bn) = score(b);
+            n > bn || (n == bn && e > be)
+        });
+        if better {
+            out = Some(c);
+        }
+    }
+    out
+}
+
 /// Whether the estimate `x` (covariance `cov`) satisfies `red`'s constraints within
 /// its uncertainty: the Wald statistic `cᵀ(J P Jᵀ)⁺c` at most the χ² point of
 /// probability `q` with rank(`J P Jᵀ`) degrees of freedom, and no residual beyond
@@ -3302,6 +3373,30 @@ fn known_faces(cf: &Cf) -> Vec<init::KnownFace> {
 mod tests {
     use super::*;
     use crate::geometry::Pose;
+
+    /// [`most_general_within`] against the rule written out: within the margin the
+    /// most parameters win, ties by evidence; outside it evidence alone; a NaN never.
+    #[test]
+    fn the_most_general_model_within_the_margin_is_selected() {
+        let c = vec![
+            (10.0, 14, "a"),
+            (8.0, 15, "b"),
+            (6.5, 16, "c"),
+            (9.0, 15, "d"),
+            (f64::NAN, 30, "n"),
+        ];
+        let pick = |m: f64| most_general_within(c.clone(), m, |x| (x.0, x.1)).map(|x| x.2);
+        assert_eq!(pick(0.0), Some("a"));
+        assert_eq!(pick(0.5), Some("a"));
+        assert_eq!(pick(1.0), Some("d"));
+        assert_eq!(pick(2.5), Some("d"));
+        assert_eq!(pick(3.5), Some("c"));
+        assert_eq!(pick(-1.0), Some("a"));
+        assert_eq!(
+            most_general_within(Vec::<(f64, usize)>::new(), 3.0, |x| *x),
+            None
+        );
+    }
 
     /// The Wald test of a reduction against closed form: `x₀ = x₁` at `x = (1, 1 + δ)`
     /// with covariance diag(σ₀², σ₁²) has the statistic `δ² / (σ₀² + σ₁²)`, one
