@@ -261,17 +261,8 @@ fn reported_covariances_cover_the_truth() {
             c.1 += 1;
         }
         for (tf, ef) in &m.faces {
-            let t = sim.truth.face(tf).unwrap();
-            let f = out
-                .model
-                .environment_faces
-                .iter()
-                .find(|f| &f.id == ef)
-                .unwrap();
-            let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
-            e.push(f.offset - t.offset);
             let c = inside.entry(tf.clone()).or_default();
-            c.0 += usize::from(m2(&e, &f.covariance) <= 7.81);
+            c.0 += usize::from(face_mahalanobis2(&out.model, &sim.truth, tf, ef) <= 7.81);
             c.1 += 1;
         }
     }
@@ -908,7 +899,6 @@ fn models_compared_at_a_detection_are_projected_from_the_nmskf_mean_too() {
 /// ellipsoid on most seeds (against the simulator's truth).
 #[test]
 fn a_reduction_the_evidence_cannot_tell_is_not_taken_for_knowledge() {
-    use polyfeat::compare::mahalanobis2 as m2;
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
     let on = EngineConfig::from_library(&lib);
@@ -927,20 +917,30 @@ fn a_reduction_the_evidence_cannot_tell_is_not_taken_for_knowledge() {
             let Some(ef) = m.faces.get("f2") else {
                 continue;
             };
-            let t = sim.truth.face("f2").unwrap();
-            let f = out
-                .model
-                .environment_faces
-                .iter()
-                .find(|f| &f.id == ef)
-                .unwrap();
-            let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
-            e.push(f.offset - t.offset);
-            covered[k] += usize::from(m2(&e, &f.covariance) <= 7.81);
+            covered[k] += usize::from(face_mahalanobis2(&out.model, &sim.truth, "f2", ef) <= 7.81);
         }
         checked += 1;
     }
     assert_eq!(checked, 10);
     assert!(covered[0] <= 3, "without: the wall covered on {covered:?}");
     assert!(covered[1] >= 8, "with: the wall covered on {covered:?}");
+}
+
+/// The Mahalanobis² of the estimated face `est`'s error against the true face
+/// `truth_id` under its reported 4 × 4 covariance (χ²(3) with a right covariance).
+fn face_mahalanobis2(
+    model: &polyfeat::engine::report::ModelReport,
+    truth: &polyfeat::sim::Truth,
+    truth_id: &str,
+    est: &str,
+) -> f64 {
+    let t = truth.face(truth_id).unwrap();
+    let f = model
+        .environment_faces
+        .iter()
+        .find(|f| f.id == est)
+        .unwrap();
+    let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
+    e.push(f.offset - t.offset);
+    polyfeat::compare::mahalanobis2(&e, &f.covariance)
 }

@@ -1225,17 +1225,7 @@ impl<'a> Engine<'a> {
         both_starts: bool,
     ) -> Result<Projection, FilterError> {
         let kinds = kinds_of(self.lib, cf.template);
-        let lift = CfLift::new(&kinds);
-        let norm = Normalisation::new(&kinds);
-        let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
-        // The prior normaliser depends on the prior and the constraints only.
-        let fp = prior_fingerprint(info);
-        let pn = key
-            .and_then(|k| cf.priors.get(k))
-            .and_then(|&(f, v)| (f == fp).then_some(v));
-        let project = |x0: &DVector<f64>| {
-            project_with_prior(info, &lift, &norm, &refs, x0, &self.cfg.projection, pn)
-        };
+        let project = |x0: &DVector<f64>| self.project_from(cf, info, cons, key, x0);
         // This model's own last projection first.
         if let Some(x0) = key.and_then(|k| cf.starts.get(k)) {
             if x0.len() == post_lin.lin.len() {
@@ -1286,6 +1276,7 @@ impl<'a> Engine<'a> {
         let lift = CfLift::new(&kinds);
         let norm = Normalisation::new(&kinds);
         let refs: Vec<&dyn Constraints> = cons.iter().map(|c| *c as &dyn Constraints).collect();
+        // The prior normaliser depends on the prior and the constraints only.
         let fp = prior_fingerprint(info);
         let pn = key
             .and_then(|k| cf.priors.get(k))
