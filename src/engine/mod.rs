@@ -89,6 +89,18 @@ pub enum SecondStart {
     Always,
 }
 
+impl SecondStart {
+    /// Whether a comparison takes both starts: `after_detection` for the one after a
+    /// detection, false for the periodic re-comparisons and refreshes.
+    fn applies(self, after_detection: bool) -> bool {
+        match self {
+            SecondStart::Unconverged => false,
+            SecondStart::Transitions => after_detection,
+            SecondStart::Always => true,
+        }
+    }
+}
+
 /// Settings of the pipeline. [`EngineConfig::from_library`] takes the priors and
 /// statistical settings the library declares.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1293,8 +1305,8 @@ impl<'a> Engine<'a> {
     /// projected again from the unreduced estimate; the better of the two is kept.
     /// (`cube_in_corner` seed 3: "v4 on the edge through v1 along ez" 110 nats below
     /// the unreduced model whose estimate satisfies it.) `jobs[j].1`'s last instance
-    /// is the reduction (see `select_models`); `unreduced[pi]` is primitive `pi`'s job
-    /// without one.
+    /// is the reduction (see `select_models`); `reduced[j]` is, for a reduced job,
+    /// the job of the same primitive without a reduction.
     fn restart_consistent_reductions(
         &self,
         cf: &Cf,
@@ -1324,8 +1336,7 @@ impl<'a> Engine<'a> {
             if !below || !wald_consistent(*red as &dyn Constraints, &pu.x, &pu.cov, q) {
                 continue;
             }
-            let x0 = pu.x.clone();
-            let Ok(p) = self.project_from(cf, info, &jobs[j].1, jobs[j].0.as_deref(), &x0) else {
+            let Ok(p) = self.project_from(cf, info, &jobs[j].1, jobs[j].0.as_deref(), &pu.x) else {
                 continue;
             };
             let better = match &results[j] {
@@ -1425,6 +1436,16 @@ impl<'a> Engine<'a> {
             .collect()
     }
 
+    /// The comparison that closes a CF (at the transition out of it, or the end of the
+    /// demonstration): [`Engine::select_models`] with
+    /// [`EngineConfig::selection_margin`] in force.
+    fn close_models(&mut self, cf: &mut Cf, at: usize) -> Result<(), FilterError> {
+        self.closing = true;
+        let r = self.select_models(cf, at, false);
+        self.closing = false;
+        r
+    }
+
     /// Steps 4–5: compare the primitive models proposed after the transition into this
     /// CF (Table I, TR_i) and, on top of each, the template's reduction hypotheses
     /// (F_i, plus "no extra hypothesis"); keep the most plausible pair and record a
@@ -1432,11 +1453,7 @@ impl<'a> Engine<'a> {
     /// re-comparisons while the CF lasts, which may leave distant models out
     /// ([`EngineConfig::reselect_skip_margin`]).
     fn select_models(&mut self, cf: &mut Cf, at: usize, periodic: bool) -> Result<(), FilterError> {
-        let both_starts = match self.cfg.second_start {
-            SecondStart::Unconverged => false,
-            SecondStart::Transitions => !periodic,
-            SecondStart::Always => true,
-        };
+        let both_starts = self.cfg.second_start.applies(!periodic);
         if cf.nmskf.n_contacts() == 0 {
             return Ok(());
         }
@@ -1804,7 +1821,7 @@ impl<'a> Engine<'a> {
         let selected = self.selected_instances(cf);
         let cons: Vec<&Instance> = selected.iter().collect();
         let key = cf.selected_key.clone();
-        let both_starts = self.cfg.second_start == SecondStart::Always;
+        let both_starts = self.cfg.second_start.applies(false);
         if let Ok(p) = self.evaluate(cf, &post, &info, &cons, key.as_deref(), both_starts) {
             if let Some(k) = key {
                 let fp = prior_fingerprint(&info);
@@ -1829,7 +1846,7 @@ impl<'a> Engine<'a> {
         let info = weighted_information(&self.cfg, &post)?;
         let unreduced = self.model_instances(cf, false);
         let cons: Vec<&Instance> = unreduced.iter().collect();
-        let both_starts = self.cfg.second_start == SecondStart::Always;
+        let both_starts = self.cfg.second_start.applies(false);
         if let Ok(p) = self.evaluate(cf, &post, &info, &cons, None, both_starts) {
             self.relinearise(cf, &p.x);
         }
@@ -2422,10 +2439,7 @@ pub fn run(
             // Close the old CF's record at its restored state (a false alarm keeps it).
             let mut old = snap.clone();
             if !same {
-                eng.closing = true;
-                let r = eng.select_models(&mut old, det, false);
-                eng.closing = false;
-                r?;
+                eng.close_models(&mut old, det)?;
             }
             let rec = eng.record(&old);
             if same {
@@ -2547,10 +2561,7 @@ pub fn run(
             trace[ks].nis = info.nis;
             decomposition[ks] = DecompositionRow::from_update(samples[ks].t, idx, &info);
         }
-        eng.closing = true;
-        let r = eng.select_models(&mut c, det, false);
-        eng.closing = false;
-        r?;
+        eng.close_models(&mut c, det)?;
         for l in labels.iter_mut() {
             if *l == Label::Cf(usize::MAX) {
                 *l = Label::Cf(idx);
@@ -2559,10 +2570,7 @@ pub fn run(
         let rec = eng.record(&c);
         records.push(rec);
     } else {
-        eng.closing = true;
-        let r = eng.select_models(&mut cf, samples.len() - 1, false);
-        eng.closing = false;
-        r?;
+        eng.close_models(&mut cf, samples.len() - 1)?;
         let rec = eng.record(&cf);
         records.push(rec);
     }
