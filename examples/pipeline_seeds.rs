@@ -10,7 +10,7 @@
 //! [--noise-times K] [--rate HZ] [--wrench-information RHO] [--max-iterations N]
 //! [--primitive-margin NATS] [--duplicate-tolerance FRAC] [--known-face-tolerance FRAC]
 //! [--restart-wald-quantile Q] [--second-start unconverged|transitions|always]
-//! [--selection-margin NATS]
+//! [--selection-margin NATS] [--retract-redundant-gains true|false]
 //! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
@@ -123,6 +123,10 @@ fn main() {
             }
             "forced-wrench-test" => {
                 cfg.forced_wrench_test = value.parse().expect("--forced-wrench-test true|false")
+            }
+            "retract-redundant-gains" => {
+                cfg.retract_redundant_gains =
+                    value.parse().expect("--retract-redundant-gains true|false")
             }
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
             "pose-factor" => cfg.pose_factor = value.parse().expect("--pose-factor F"),

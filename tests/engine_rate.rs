@@ -231,3 +231,85 @@ fn a_faster_demonstrations_new_contacts_are_fitted_as_at_the_reference_rate() {
     }
     assert_eq!(runs, 4);
 }
+
+/// A gain that the data later show to add no wrench direction is retracted
+/// (`EngineConfig::retract_redundant_gains`). `cube_in_corner` at 50 Hz, seed 505: in
+/// f-f the friction moments about the floor vertices' in-face positions (bounded only
+/// by the centres of pressure) leave the SNIS inconsistent, and a fourth contact with
+/// 9.8 N of a 96 N load passes the gain's tests (at 10 Hz the same fit carries none).
+/// Its face in the NMSKF then turns parallel to the floor (a point of the object on a
+/// horizontal plane at its own height: every pose and wrench of a flat slide agree),
+/// while the selected wall model holds it perpendicular; the projections that
+/// reconcile the two dragged the floor 14 cm and 5° away over 2000 samples, with a
+/// covariance of 0.1 mm, and CF5 ended with v1 = v2 = v3. Retracted (a loss of that
+/// contact), the floor and v1 keep their sub-millimetre accuracy and the true CF4 and
+/// CF5 gains are recognised at their transitions.
+#[test]
+fn a_gain_that_adds_no_wrench_direction_is_retracted() {
+    let lib = shipped();
+    let sc = scenario("cube_in_corner").unwrap().at_rate(50.0).unwrap();
+    let sim = simulate(&sc, 505).unwrap();
+    let tf = sim.truth.face("f1").unwrap().clone();
+    let tv = sim.truth.vertex("v1").unwrap().clone();
+    let outcome = |retract: bool| {
+        let cfg = EngineConfig {
+            retract_redundant_gains: retract,
+            ..EngineConfig::from_library(&lib)
+        };
+        let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+        let f = out
+            .model
+            .environment_faces
+            .iter()
+            .find(|f| f.id == "f1")
+            .unwrap();
+        let v = out
+            .model
+            .object_vertices
+            .iter()
+            .find(|v| v.id == "v1")
+            .unwrap();
+        let angle = nalgebra::Vector3::from(f.normal)
+            .angle(&nalgebra::Vector3::from(tf.normal))
+            .to_degrees();
+        let offset = (f.offset - tf.offset).abs();
+        let vertex =
+            (nalgebra::Vector3::from(v.position) - nalgebra::Vector3::from(tv.position)).norm();
+        let retractions = out
+            .model
+            .decisions
+            .iter()
+            .filter(|d| d.what == "transition" && d.detail.contains("the gain is retracted"))
+            .count();
+        let seen = transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+        let gains_in_time = seen
+            .transitions
+            .iter()
+            .filter(|&&(t, hit)| hit.is_some_and(|h| h <= sim.truth.settled(t) + 50))
+            .count();
+        (
+            angle,
+            offset,
+            vertex,
+            retractions,
+            gains_in_time,
+            seen.transitions.len(),
+        )
+    };
+    let (angle, offset, vertex, retractions, in_time, n) = outcome(true);
+    assert!(
+        angle < 0.05 && offset < 1e-3 && vertex < 2e-3,
+        "floor {angle}° and {offset} m off, v1 {vertex} m off"
+    );
+    assert!(retractions >= 1, "the spurious gain was not retracted");
+    assert!(
+        n == 5 && in_time == n,
+        "{in_time} of {n} transitions within 1 s"
+    );
+    // Without the retraction, the failure it removes.
+    let (angle, _, vertex, retractions, _, _) = outcome(false);
+    assert!(
+        angle > 1.0 && vertex > 0.05 && retractions == 0,
+        "without retraction: floor {angle}° off, v1 {vertex} m off"
+    );
+}

@@ -160,6 +160,21 @@ pub struct EngineConfig {
     /// of the other contacts' columns: below it the gain adds no wrench direction
     /// (another point of a face already on a face) and is not a new CF.
     pub min_gain_novelty: f64,
+    /// Retract a gain that the data later show to add no wrench direction: at each
+    /// periodic re-selection of a CF entered by a gain, the gained EC is looked at in
+    /// the NMSKF's own estimate (unlifted, without the selected model's constraints);
+    /// where its face is its own, parallel to a face in contact with a normal the data
+    /// fix but not that face's plane, and its wrench column adds less than
+    /// [`EngineConfig::min_gain_novelty`] to the others' (a point of the object on a
+    /// plane parallel to the floor at its own height agrees with every pose and wrench
+    /// of a flat slide), the CF is put to a decision whose only candidate is that EC's
+    /// loss. Without it, `cube_in_corner` at 50 Hz, seed 505, took a spurious fourth
+    /// contact in f-f whose wall model, against the NMSKF's parallel face, dragged the
+    /// floor's estimate 14 cm away (README, *A gain retracted*; 800 runs at 10 Hz: 3553
+    /// transitions within 6 samples instead of 3549, 29 spurious changes instead of
+    /// 21, a retraction and its re-gain counted, features covered 96.2 % instead of
+    /// 96.1 %).
+    pub retract_redundant_gains: bool,
     /// Coulomb friction coefficient `μ` at each contact: friction opposing the sliding
     /// of a contact point in the wrench base, or noise while the direction is unknown
     /// (see [`NmskfConfig::friction`]).
@@ -484,6 +499,7 @@ impl Default for EngineConfig {
             decision_seconds: 2.0,
             reevaluate_every: 100,
             min_gain_novelty: 0.05,
+            retract_redundant_gains: true,
             reevaluate_growth: 0.5,
             reselect_skip_margin: 10.0,
             primitive_margin: 20.0,
@@ -819,6 +835,102 @@ fn new_wrench_direction(nmskf: &Nmskf, pose: &crate::geometry::Pose, noise: &Noi
     let kinds: Vec<EcKind> = blocks.iter().map(|b| b.kind).collect();
     let x: Vec<f64> = blocks.iter().flat_map(|b| b.lin.iter().copied()).collect();
     wrench_novelty(&kinds, &x, pose, noise)
+}
+
+/// Why a decision was opened ([`decide`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Opened {
+    /// The SNIS fired: every candidate of the library's transition graph.
+    Alarm,
+    /// After a transient at rest ([`EngineConfig::decide_after_transient`]): the
+    /// gains against the same CF.
+    AfterTransient,
+    /// To retract the gain of this EC ([`EngineConfig::retract_redundant_gains`]):
+    /// its loss alone.
+    Retraction(usize),
+}
+
+/// Angle (rad) within which [`redundant_gain`] takes a gained vertex's face for
+/// parallel to a face already in contact, and distance (m) within which for its plane.
+const RETRACT_PLANE: (f64, f64) = (0.05, 0.02);
+
+/// The EC by whose gain the CF was entered, when at the NMSKF's own estimate
+/// (unlifted, without the selected model's constraints) its face is its own (not
+/// tied), parallel to another EC's face within [`RETRACT_PLANE`]'s angle with a
+/// normal fixed to a fifth of it, not that face's plane, and its wrench column adds
+/// less than `min_novelty` to the other ECs' wrench space
+/// ([`EngineConfig::retract_redundant_gains`]).
+fn redundant_gain(
+    lib: &CompiledLibrary,
+    cf: &Cf,
+    pose: &crate::geometry::Pose,
+    noise: &NoiseModel,
+    min_novelty: f64,
+) -> Option<usize> {
+    let tr = &lib.transitions[cf.origin?].transition;
+    let gained = tr.new_contact.filter(|_| tr.kind == TransitionKind::Gain)?;
+    let n = cf.nmskf.n_contacts();
+    // Only a contact on a face of its own: a point gained on a face in contact may
+    // wander in the NMSKF to where its column is (nearly) the others' (its in-face
+    // position is bounded only by the centres of pressure), and is judged by its
+    // reduction instead.
+    if n < 2 || gained >= n || (0..n).any(|i| i != gained && cf.nmskf.tied(i, gained)) {
+        return None;
+    }
+    let post = cf.nmskf.posterior();
+    let kinds = kinds_of(lib, cf.template);
+    let x = unlift(&kinds, &post.mu, &post.lin);
+    // Only a face parallel to one in contact but not its plane: another point of a
+    // face in contact may lie where its column is nearly the others' (the data may
+    // not fix its place in the face), and a face whose normal the data do not fix (a
+    // wall's tilt) may wander; a parallel copy at another offset is what a flat slide
+    // cannot tell from the contacts it has.
+    let mut faces: Vec<Option<(Vector3<f64>, f64)>> = Vec::with_capacity(kinds.len());
+    let mut o = 0;
+    for k in &kinds {
+        let n = k.model().n_params();
+        faces.push(
+            (*k == EcKind::VertexFace && o + 7 <= x.len())
+                .then(|| (Vector3::new(x[o + 3], x[o + 4], x[o + 5]), x[o + 6])),
+        );
+        o += n;
+    }
+    let (ng, dg) = faces[gained]?;
+    let (angle, dist) = RETRACT_PLANE;
+    // And only a normal the data fix: its standard deviation across itself (in the
+    // lift, where the normal is `n` unscaled) within a fifth of that angle.
+    let ol: usize = kinds[..gained].iter().map(|k| k.model().n_lift()).sum();
+    let (nl, cn) = (
+        Vector3::new(post.mu[ol + 9], post.mu[ol + 10], post.mu[ol + 11]),
+        post.p.fixed_view::<3, 3>(ol + 9, ol + 9).into_owned(),
+    );
+    let u = nl.normalize();
+    let across = (nalgebra::Matrix3::identity() - u * u.transpose())
+        * cn
+        * (nalgebra::Matrix3::identity() - u * u.transpose());
+    let sigma = across.symmetric_eigenvalues().amax().max(0.0).sqrt() / nl.norm();
+    if sigma.is_nan() || sigma >= angle / 5.0 {
+        return None;
+    }
+    let parallel = |i: usize| faces[i].is_some_and(|(ni, _)| ni.angle(&ng) < angle);
+    let coplanar = |i: usize| parallel(i) && faces[i].is_some_and(|(_, di)| (di - dg).abs() < dist);
+    let others = || (0..faces.len()).filter(|&i| i != gained);
+    if !others().any(parallel) || others().any(coplanar) {
+        return None;
+    }
+    // The blocks with the gained one last.
+    let mut order: Vec<(EcKind, &[f64])> = Vec::with_capacity(kinds.len());
+    let mut o = 0;
+    for k in &kinds {
+        let n = k.model().n_params();
+        order.push((*k, x.as_slice().get(o..o + n)?));
+        o += n;
+    }
+    let last = order.remove(gained);
+    order.push(last);
+    let ks: Vec<EcKind> = order.iter().map(|b| b.0).collect();
+    let xs: Vec<f64> = order.iter().flat_map(|b| b.1.iter().copied()).collect();
+    (wrench_novelty(&ks, &xs, pose, noise) < min_novelty).then_some(gained)
 }
 
 /// [`new_wrench_direction`] for ECs of these kinds with parameters `x` (the blocks
@@ -2357,6 +2469,8 @@ pub fn run(
     // A decision forced after a transient: the CF, SNIS and undo history as they were,
     // to go on from if it finds the same CF.
     let mut forced: Option<(Cf, Snis, Undo)> = None;
+    // A decision opened to retract a redundant gain (the gained EC's index).
+    let mut retracting: Option<usize> = None;
     let mut since_eval = 0usize;
     // Tracking updates since the current contact set began.
     let mut age = 0usize;
@@ -2399,7 +2513,11 @@ pub fn run(
                 samples,
                 det,
                 age,
-                was_forced.is_some(),
+                match (was_forced.is_some(), retracting.take()) {
+                    (true, _) => Opened::AfterTransient,
+                    (false, Some(i)) => Opened::Retraction(i),
+                    (false, None) => Opened::Alarm,
+                },
             )?;
             let same = chosen.transition.is_none();
             if let (true, Some((c0, s0, u0))) = (same, was_forced) {
@@ -2549,6 +2667,20 @@ pub fn run(
             since_eval = 0;
             eng.select_models(&mut cf, k, true)?;
             undo.touched();
+            // A gain the data no longer support as a contact of its own.
+            if cfg.retract_redundant_gains && undo.oldest_undoable().is_some() {
+                retracting = redundant_gain(
+                    eng.lib,
+                    &cf,
+                    &s.pose,
+                    &cfg.filter_noise(),
+                    cfg.min_gain_novelty,
+                );
+                if retracting.is_some() {
+                    let snap = open_decision(&mut undo, &mut labels, k, samples)?;
+                    deciding = Some((k, snap, Vec::new()));
+                }
+            }
         }
     }
     progress(samples.len());
@@ -2719,8 +2851,13 @@ fn decide(
     samples: &[Sample],
     det: usize,
     age: usize,
-    gains_only: bool,
+    opened: Opened,
 ) -> Result<(Candidate, String), EngineError> {
+    let gains_only = opened == Opened::AfterTransient;
+    let retract = match opened {
+        Opened::Retraction(i) => Some(i),
+        _ => None,
+    };
     let lib = eng.lib;
     let from = snap.template;
     let mut cands: Vec<Candidate> = Vec::new();
@@ -2737,7 +2874,9 @@ fn decide(
             let tr = &lib.transitions[tid].transition;
             !(tr.kind == TransitionKind::FalseAlarm
                 || tr.to == from && tr.kind != TransitionKind::Gain
-                || gains_only && tr.kind != TransitionKind::Gain)
+                || gains_only && tr.kind != TransitionKind::Gain
+                || retract.is_some()
+                    && (tr.kind != TransitionKind::Loss || tr.lost_contact != retract))
         })
         .collect();
     /// A candidate's transition, its CF and the counters after naming its features.
@@ -2919,7 +3058,12 @@ fn decide(
     // a tenth of the measured force and three of its standard deviations). Where its
     // share is not observable (σ_φ large) the test does not decide.
     let same_infos = cands[0].infos.clone();
-    if !same_infos.is_empty() {
+    if retract.is_some() {
+        // The gained EC adds no wrench direction: the same CF is not a CF of its own,
+        // and the EC's load and pose equation (a parallel copy of a face in contact
+        // carries load and stays on its plane) do not tell against its loss.
+        cands[0].stat = f64::INFINITY;
+    } else if !same_infos.is_empty() {
         for c in cands.iter_mut() {
             let Some(t) = c.transition else { continue };
             let tr = &lib.transitions[t].transition;
@@ -3004,7 +3148,11 @@ fn decide(
     let loss_picked = cands[pick]
         .transition
         .is_some_and(|t| lib.transitions[t].transition.kind == TransitionKind::Loss);
-    if !consistent.contains(&0) && (loss_picked || consistent.is_empty()) && snap.decided {
+    if !consistent.contains(&0)
+        && (loss_picked || consistent.is_empty())
+        && snap.decided
+        && retract.is_none()
+    {
         let n_dec = eng.decisions.len();
         eng.counters = counters.clone();
         let mut cf = snap.clone();
@@ -3058,6 +3206,9 @@ fn decide(
                 lib.library.templates[tr.to].name,
                 match tr.kind {
                     TransitionKind::Gain => "contact gain",
+                    TransitionKind::Loss if retract.is_some() => {
+                        "contact loss: the gain is retracted, its contact adds no wrench direction"
+                    }
                     TransitionKind::Loss => "contact loss",
                     TransitionKind::FalseAlarm => "false alarm",
                 }
