@@ -11,6 +11,22 @@ use polyfeat::library::LoadOptions;
 use polyfeat::sim::{scenario, simulate};
 use std::path::Path;
 
+/// The model's f1 and v1 (the built-in scenarios' floor and first vertex).
+fn f1_v1(
+    model: &polyfeat::engine::report::ModelReport,
+) -> (
+    polyfeat::engine::report::FaceReport,
+    polyfeat::engine::report::VertexReport,
+) {
+    let f = model
+        .environment_faces
+        .iter()
+        .find(|f| f.id == "f1")
+        .unwrap();
+    let v = model.object_vertices.iter().find(|v| v.id == "v1").unwrap();
+    (f.clone(), v.clone())
+}
+
 fn shipped() -> polyfeat::compile::CompiledLibrary {
     load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("the shipped library loads")
@@ -152,20 +168,7 @@ fn the_reported_uncertainty_is_that_of_the_reference_rate() {
         let sc = scenario("contact_loss").unwrap().at_rate(rate).unwrap();
         let sim = simulate(&sc, 1).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
-        let f = out
-            .model
-            .environment_faces
-            .iter()
-            .find(|f| f.id == "f1")
-            .unwrap()
-            .clone();
-        let v = out
-            .model
-            .object_vertices
-            .iter()
-            .find(|v| v.id == "v1")
-            .unwrap()
-            .clone();
+        let (f, v) = f1_v1(&out.model);
         let tf = sim.truth.face("f1").unwrap();
         let tv = sim.truth.vertex("v1").unwrap();
         let mut sds = Vec::new();
@@ -257,18 +260,7 @@ fn a_gain_that_adds_no_wrench_direction_is_retracted() {
             ..EngineConfig::from_library(&lib)
         };
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
-        let f = out
-            .model
-            .environment_faces
-            .iter()
-            .find(|f| f.id == "f1")
-            .unwrap();
-        let v = out
-            .model
-            .object_vertices
-            .iter()
-            .find(|v| v.id == "v1")
-            .unwrap();
+        let (f, v) = f1_v1(&out.model);
         let angle = nalgebra::Vector3::from(f.normal)
             .angle(&nalgebra::Vector3::from(tf.normal))
             .to_degrees();

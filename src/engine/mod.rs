@@ -880,21 +880,23 @@ fn redundant_gain(
     let post = cf.nmskf.posterior();
     let kinds = kinds_of(lib, cf.template);
     let x = unlift(&kinds, &post.mu, &post.lin);
+    // The blocks (kind, parameters) in order.
+    let mut blocks: Vec<(EcKind, &[f64])> = Vec::with_capacity(kinds.len());
+    let mut o = 0;
+    for k in &kinds {
+        let n = k.model().n_params();
+        blocks.push((*k, x.as_slice().get(o..o + n)?));
+        o += n;
+    }
     // Only a face parallel to one in contact but not its plane: another point of a
     // face in contact may lie where its column is nearly the others' (the data may
     // not fix its place in the face), and a face whose normal the data do not fix (a
     // wall's tilt) may wander; a parallel copy at another offset is what a flat slide
     // cannot tell from the contacts it has.
-    let mut faces: Vec<Option<(Vector3<f64>, f64)>> = Vec::with_capacity(kinds.len());
-    let mut o = 0;
-    for k in &kinds {
-        let n = k.model().n_params();
-        faces.push(
-            (*k == EcKind::VertexFace && o + 7 <= x.len())
-                .then(|| (Vector3::new(x[o + 3], x[o + 4], x[o + 5]), x[o + 6])),
-        );
-        o += n;
-    }
+    let faces: Vec<Option<(Vector3<f64>, f64)>> = blocks
+        .iter()
+        .map(|(k, b)| (*k == EcKind::VertexFace).then(|| (Vector3::new(b[3], b[4], b[5]), b[6])))
+        .collect();
     let (ng, dg) = faces[gained]?;
     let (angle, dist) = RETRACT_PLANE;
     // And only a normal the data fix: its standard deviation across itself (in the
@@ -905,9 +907,8 @@ fn redundant_gain(
         post.p.fixed_view::<3, 3>(ol + 9, ol + 9).into_owned(),
     );
     let u = nl.normalize();
-    let across = (nalgebra::Matrix3::identity() - u * u.transpose())
-        * cn
-        * (nalgebra::Matrix3::identity() - u * u.transpose());
+    let pr = nalgebra::Matrix3::identity() - u * u.transpose();
+    let across = pr * cn * pr;
     let sigma = across.symmetric_eigenvalues().amax().max(0.0).sqrt() / nl.norm();
     if sigma.is_nan() || sigma >= angle / 5.0 {
         return None;
@@ -919,17 +920,10 @@ fn redundant_gain(
         return None;
     }
     // The blocks with the gained one last.
-    let mut order: Vec<(EcKind, &[f64])> = Vec::with_capacity(kinds.len());
-    let mut o = 0;
-    for k in &kinds {
-        let n = k.model().n_params();
-        order.push((*k, x.as_slice().get(o..o + n)?));
-        o += n;
-    }
-    let last = order.remove(gained);
-    order.push(last);
-    let ks: Vec<EcKind> = order.iter().map(|b| b.0).collect();
-    let xs: Vec<f64> = order.iter().flat_map(|b| b.1.iter().copied()).collect();
+    let last = blocks.remove(gained);
+    blocks.push(last);
+    let ks: Vec<EcKind> = blocks.iter().map(|b| b.0).collect();
+    let xs: Vec<f64> = blocks.iter().flat_map(|b| b.1.iter().copied()).collect();
     (wrench_novelty(&ks, &xs, pose, noise) < min_novelty).then_some(gained)
 }
 
