@@ -11,6 +11,7 @@
 //! [--primitive-margin NATS] [--duplicate-tolerance FRAC] [--known-face-tolerance FRAC]
 //! [--restart-wald-quantile Q] [--second-start unconverged|transitions|always]
 //! [--selection-margin NATS] [--retract-redundant-gains true|false]
+//! [--restart-refused-retractions true|false]
 //! [--false-alarm-unreduced true|false]`:
 //! SEEDS seeds from
 //! FIRST (defaults 20 and 0), with the engine's dense re-linearisation and the
@@ -31,7 +32,9 @@
 //! (`EngineConfig::restart_wald_quantile`, 0 for never), when a projection is also
 //! started from the NMSKF mean (`EngineConfig::second_start`), the margin within which
 //! the most general model is selected when a CF closes
-//! (`EngineConfig::selection_margin`) and whether
+//! (`EngineConfig::selection_margin`), whether a gain retraction that the window
+//! refutes starts the contact again (`EngineConfig::restart_refused_retractions`) and
+//! whether
 //! false alarms are
 //! judged at the unreduced estimate too (`EngineConfig::false_alarm_unreduced`).
 //! On the cube, each run's Fig. 5 rows beyond χ²(1)'s 99 % point are listed after the
@@ -127,6 +130,10 @@ fn main() {
             "retract-redundant-gains" => {
                 cfg.retract_redundant_gains =
                     value.parse().expect("--retract-redundant-gains true|false")
+            }
+            "restart-refused-retractions" => {
+                cfg.restart_refused_retractions =
+                    value.parse().expect("--restart-refused-retractions true|false")
             }
             "project-pose" => cfg.project_pose = value.parse().expect("--project-pose true|false"),
             "pose-factor" => cfg.pose_factor = value.parse().expect("--pose-factor F"),

@@ -305,3 +305,81 @@ fn a_gain_that_adds_no_wrench_direction_is_retracted() {
         "without retraction: floor {angle}° off, v1 {vertex} m off"
     );
 }
+
+/// A retraction the decision window refutes starts the contact again instead
+/// (`EngineConfig::restart_refused_retractions`). `prism_in_corner` (20 Hz), seeds 216
+/// and 236: a true contact (a second floor contact in f-f on 216, the wall contact of
+/// f-f + v-f on 236) has its face turned parallel to the floor in the NMSKF, off the
+/// floor's plane (in a flat slide a point on a horizontal plane at its own height
+/// agrees with every pose), and the retraction test fires. But the contact pushes:
+/// without it the window is inconsistent (236: χ² 1118 on 240 degrees of freedom).
+/// Retracted anyway, each run loses the contact and gains it again later (2 and 4
+/// spurious CF changes); started again from a fit over the window, each keeps its true
+/// CF sequence with no spurious change, and every feature the simulator's truth
+/// matches lies inside the 95 % ellipsoid of its reported covariance.
+#[test]
+fn a_retraction_the_window_refutes_restarts_the_contact() {
+    use polyfeat::compare::{mahalanobis2, match_features};
+    let lib = shipped();
+    let sc = scenario("prism_in_corner").unwrap();
+    let mut checked = 0;
+    for seed in [216u64, 236] {
+        let sim = simulate(&sc, seed).unwrap();
+        let outcome = |restart: bool| {
+            let cfg = EngineConfig {
+                restart_refused_retractions: restart,
+                ..EngineConfig::from_library(&lib)
+            };
+            let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
+            let seen = transitions_seen(&out.model, &sim.truth, cfg.snis_window);
+            let restarts = out
+                .model
+                .decisions
+                .iter()
+                .filter(|d| d.what == "restart")
+                .count();
+            (out.model, seen, restarts)
+        };
+        let (model, seen, restarts) = outcome(true);
+        assert!(restarts >= 1, "seed {seed}: no contact restarted");
+        assert!(
+            seen.spurious.is_empty() && seen.transitions.iter().all(|(_, hit)| hit.is_some()),
+            "seed {seed}: {seen:?}"
+        );
+        let found = match_features(&model, &sim.truth);
+        let mut outside = Vec::new();
+        for (t, e) in &found.vertices {
+            let v = model.object_vertices.iter().find(|v| &v.id == e).unwrap();
+            let tv = sim.truth.vertex(t).unwrap();
+            let err: Vec<f64> = (0..3).map(|i| v.position[i] - tv.position[i]).collect();
+            if mahalanobis2(&err, &v.covariance) > 7.81 {
+                outside.push(t.clone());
+            }
+        }
+        for (t, e) in &found.faces {
+            let f = model.environment_faces.iter().find(|f| &f.id == e).unwrap();
+            let tf = sim.truth.face(t).unwrap();
+            let mut err: Vec<f64> = (0..3).map(|i| f.normal[i] - tf.normal[i]).collect();
+            err.push(f.offset - tf.offset);
+            if mahalanobis2(&err, &f.covariance) > 7.81 {
+                outside.push(t.clone());
+            }
+        }
+        assert!(
+            found.vertices.len() >= 4 && found.faces.len() >= 2,
+            "seed {seed}: matched {found:?}"
+        );
+        assert!(
+            outside.is_empty(),
+            "seed {seed}: outside their 95 % ellipsoids: {outside:?}"
+        );
+        // Retracted instead: the contact lost and gained again.
+        let (_, seen, restarts) = outcome(false);
+        assert!(
+            restarts == 0 && seen.spurious.len() >= 2,
+            "seed {seed}, retracted: {seen:?}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}

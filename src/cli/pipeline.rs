@@ -689,10 +689,11 @@ pub fn summary(res: &RunOutput, demo: &Path, noise_line: &str) -> String {
     let count = |w: &str| model.decisions.iter().filter(|d| d.what == w).count();
     let _ = writeln!(
         s,
-        "decisions: {} transition(s), {} false alarm(s), {} switch(es)",
+        "decisions: {} transition(s), {} false alarm(s), {} switch(es), {} restart(s)",
         count("transition"),
         count("false-alarm"),
-        count("switch")
+        count("switch"),
+        count("restart")
     );
     let _ = writeln!(
         s,

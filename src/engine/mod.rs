@@ -175,6 +175,18 @@ pub struct EngineConfig {
     /// 21, a retraction and its re-gain counted, features covered 96.2 % instead of
     /// 96.1 %).
     pub retract_redundant_gains: bool,
+    /// Where the CF without the gain to be retracted does not explain the decision
+    /// window, start the contact again instead (`restart_gain`): a fresh fit over the
+    /// window, each gain back to the same formation run over it with its second pass,
+    /// taken where it is consistent and its estimate in the NMSKF and in the selected
+    /// model is a contact of its own (not again a parallel copy, not a vertex counted
+    /// twice); otherwise the retraction stands. A true contact whose face the NMSKF
+    /// turned parallel to another (the prism's wall, seed 236; a second floor contact,
+    /// seeds 39 and 216) is kept and re-estimated instead of being lost and gained
+    /// again (README, *A gain restarted*; 800 runs: 21 spurious changes instead of
+    /// 29, features covered 4730 instead of 4726 of 4911, 3552 transitions within 6
+    /// samples instead of 3553).
+    pub restart_refused_retractions: bool,
     /// Coulomb friction coefficient `μ` at each contact: friction opposing the sliding
     /// of a contact point in the wrench base, or noise while the direction is unknown
     /// (see [`NmskfConfig::friction`]).
@@ -500,6 +512,7 @@ impl Default for EngineConfig {
             reevaluate_every: 100,
             min_gain_novelty: 0.05,
             retract_redundant_gains: true,
+            restart_refused_retractions: true,
             reevaluate_growth: 0.5,
             reselect_skip_margin: 10.0,
             primitive_margin: 20.0,
@@ -2222,6 +2235,9 @@ struct Candidate {
     /// candidate names them from the same counters, and only the chosen one's
     /// names are spent (ids stay consecutive: the fourth vertex touched is `v4`).
     counters: BTreeMap<String, usize>,
+    /// The same CF with its gained contact started again from a fit over the window
+    /// (a retraction refused, [`restart_gain`]).
+    restart: bool,
 }
 
 impl Candidate {
@@ -2235,6 +2251,7 @@ impl Candidate {
             dof: 0,
             infos: vec![],
             counters,
+            restart: false,
         }
     }
 
@@ -2514,7 +2531,8 @@ pub fn run(
                 },
             )?;
             let same = chosen.transition.is_none();
-            if let (true, Some((c0, s0, u0))) = (same, was_forced) {
+            let restart = chosen.restart;
+            if let (true, false, Some((c0, s0, u0))) = (same, restart, was_forced) {
                 // Nothing gained: go on as if no decision had been taken, the window
                 // tracked with the CF as it was.
                 cf = c0;
@@ -2554,7 +2572,13 @@ pub fn run(
                 eng.close_models(&mut old, det)?;
             }
             let rec = eng.record(&old);
-            if same {
+            if restart {
+                eng.decisions.push(DecisionReport {
+                    sample: det,
+                    what: "restart".into(),
+                    detail: kind_text,
+                });
+            } else if same {
                 eng.decisions.push(DecisionReport {
                     sample: det,
                     what: "false-alarm".into(),
@@ -2590,7 +2614,7 @@ pub fn run(
                 }
             }
             cf = chosen.cf;
-            if same {
+            if same && !restart {
                 cf.evidence = old.evidence.clone();
                 cf.compared = old.compared.clone();
             } else {
@@ -2598,7 +2622,7 @@ pub fn run(
             }
             snis.reset();
             undo.clear();
-            if same {
+            if same && !restart {
                 // A false alarm keeps the CF and its clocks: restarting the periodic
                 // re-comparison here would keep a wrong model that raises an alarm
                 // every few dozen samples from ever being re-compared (IV-C step 5).
@@ -2908,24 +2932,11 @@ fn decide(
             dof: 0,
             infos: vec![],
             counters: eng.counters.clone(),
+            restart: false,
         });
     }
     let lookahead = eng.cfg.friction_lookahead;
-    let run_buffer = |c: &mut Candidate| {
-        for &ks in buf {
-            match update_at(&mut c.cf.nmskf, samples, ks, lookahead) {
-                Ok(info) => {
-                    c.stat += info.nis;
-                    c.dof += info.n_h;
-                    c.infos.push(info);
-                }
-                Err(_) => {
-                    c.stat = f64::INFINITY;
-                    break;
-                }
-            }
-        }
-    };
+    let run_buffer = |c: &mut Candidate| run_window(c, buf, samples, lookahead);
     // The same CF is judged on its contacts, not on its reduction: its NMSKF is
     // linearised at the selected (reduced) model's estimate, and a wrong early
     // reduction (decided on a window that could not tell them apart, e.g. an edge
@@ -2978,37 +2989,7 @@ fn decide(
     // that the wrench equation's early linearisation does not depend on the rough
     // initial fit.
     for c in cands.iter_mut() {
-        let Some(tid) = c.transition else { continue };
-        if lib.transitions[tid].transition.kind != TransitionKind::Gain || !c.stat.is_finite() {
-            continue;
-        }
-        let Some(pr) = eng.unconstrained_projection(&c.cf) else {
-            continue;
-        };
-        let np_new = kinds_of(lib, c.cf.template)
-            .last()
-            .map(|k| k.model().n_params())
-            .unwrap_or(0);
-        let x_new = pr.x.rows(pr.x.len() - np_new, np_new).into_owned();
-        let keys = c.cf.keys.clone();
-        let Some(mut cf2) = transform(eng, snap, tid, buf, samples, Some(&x_new))? else {
-            continue;
-        };
-        cf2.keys = keys;
-        eng.relinearise(&mut cf2, &pr.x);
-        let mut c2 = Candidate {
-            transition: c.transition,
-            rank: c.rank,
-            cf: cf2,
-            stat: 0.0,
-            dof: 0,
-            infos: vec![],
-            counters: c.counters.clone(),
-        };
-        run_buffer(&mut c2);
-        if c2.stat.is_finite() {
-            *c = c2;
-        }
+        second_pass(eng, snap, c, buf, samples)?;
     }
     // The unilateral constraint (eqs. 5–7) is not applied here: along an edge or a
     // face the decomposition of the wrench over the ECs is not observable (any two
@@ -3023,29 +3004,7 @@ fn decide(
         .sum::<f64>()
         / buf.len().max(1) as f64;
     for c in cands.iter_mut() {
-        let Some(t) = c.transition else { continue };
-        if lib.transitions[t].transition.kind != TransitionKind::Gain || c.infos.is_empty() {
-            continue;
-        }
-        let k = c.cf.nmskf.n_contacts();
-        let mean_new: f64 = c
-            .infos
-            .iter()
-            .map(|i| i.phi.get(k - 1).copied().unwrap_or(0.0))
-            .sum::<f64>()
-            / c.infos.len() as f64;
-        // ... and add a wrench direction the others do not span: a fourth point of a
-        // face on a face is the same CF (its load split is arbitrary).
-        let pose = buf.last().map(|&ks| samples[ks].pose);
-        let novelty = pose.map_or(1.0, |p| {
-            new_wrench_direction(&c.cf.nmskf, &p, &eng.cfg.filter_noise())
-        });
-        if novelty < eng.cfg.min_gain_novelty {
-            c.stat = f64::INFINITY;
-        }
-        if mean_new < (0.1 * mean_f).max(eng.cfg.min_contact_force) {
-            c.stat = f64::INFINITY;
-        }
+        refuse_unloaded_gain(eng, c, buf, samples, mean_f);
     }
     // Conversely, a contact that still carries load is not lost: in the same-CF run
     // over the window, the EC that a loss removes must not push clearly (mean φ̂ above
@@ -3111,6 +3070,58 @@ fn decide(
             p_value(stat, dof) > alpha
         })
         .collect();
+    // Where the CF without the gained contact does not explain the window, the
+    // contact is there and only its estimate is wrong: a true contact whose face the
+    // NMSKF has turned parallel to another (in a flat slide a plane at the vertex's
+    // own height fits every pose) still carries a force the others cannot. It is then
+    // started again from a fit over the window (`restart_gain`), where that explains
+    // the window and its estimate is not again a parallel copy; otherwise the
+    // retraction stands, and the contact is gained anew when the data show it.
+    if let (Some(_), true, true) = (
+        retract,
+        consistent.is_empty(),
+        eng.cfg.restart_refused_retractions,
+    ) {
+        let loss = cands.iter().find_map(|c| c.transition);
+        let n_dec = eng.decisions.len();
+        let restarted = match loss {
+            Some(l) => restart_gain(eng, snap, l, buf, samples, mean_f)?,
+            None => None,
+        };
+        if let Some(mut c) = restarted.filter(|c| p_value(c.stat, c.dof) > alpha) {
+            let kept = eng.counters.clone();
+            eng.counters = c.counters.clone();
+            eng.select_models(&mut c.cf, det, false)?;
+            let (merges, _) = eng.overlay(&c.cf, Level::Reduction);
+            let pose = buf.last().map(|&ks| samples[ks].pose);
+            let noise = eng.cfg.filter_noise();
+            let novelty = eng.cfg.min_gain_novelty;
+            let copy = pose.and_then(|p| redundant_gain(lib, &c.cf, &p, &noise, novelty));
+            // And in the selected model the contact is one of its own: its wrench column
+            // adds a direction (a restart at an existing vertex, on a copy of that
+            // vertex's face, is the contact counted twice).
+            let own = match (&c.cf.last, pose) {
+                (Some(pr), Some(p)) => {
+                    wrench_novelty(&kinds_of(lib, c.cf.template), pr.x.as_slice(), &p, &noise)
+                        >= novelty
+                }
+                _ => false,
+            };
+            if !eng.duplicates_ec(&c.cf, &merges) && own && copy.is_none() {
+                c.transition = None;
+                let name = &lib.library.templates[snap.template].name;
+                return Ok((
+                    c,
+                    format!(
+                        "{name}: the gained contact restarted, its estimate had turned \
+                         parallel to a face in contact"
+                    ),
+                ));
+            }
+            eng.counters = kept;
+            eng.decisions.truncate(n_dec);
+        }
+    }
     let pick = if consistent.is_empty() {
         // None is consistent: the least inconsistent (standardised χ² excess).
         (0..cands.len())
@@ -3210,6 +3221,158 @@ fn decide(
         }
     };
     Ok((chosen, text))
+}
+
+/// Run a candidate's NMSKF over the decision window, summing its NIS (eq. 23's terms)
+/// and their degrees of freedom; a numerical failure makes it inconsistent.
+fn run_window(c: &mut Candidate, buf: &[usize], samples: &[Sample], lookahead: bool) {
+    for &ks in buf {
+        match update_at(&mut c.cf.nmskf, samples, ks, lookahead) {
+            Ok(info) => {
+                c.stat += info.nis;
+                c.dof += info.n_h;
+                c.infos.push(info);
+            }
+            Err(_) => {
+                c.stat = f64::INFINITY;
+                break;
+            }
+        }
+    }
+}
+
+/// A gain's second pass over the window from `base` (the CF the gain starts from),
+/// with the new contact's prior mean and every linearisation point at the first
+/// pass' IEKF estimate, so that the wrench equation's early linearisation does not
+/// depend on the rough initial fit. It replaces the first pass where it runs through.
+fn second_pass(
+    eng: &mut Engine,
+    base: &Cf,
+    c: &mut Candidate,
+    buf: &[usize],
+    samples: &[Sample],
+) -> Result<(), EngineError> {
+    let lib = eng.lib;
+    let Some(tid) = c.transition else {
+        return Ok(());
+    };
+    if lib.transitions[tid].transition.kind != TransitionKind::Gain || !c.stat.is_finite() {
+        return Ok(());
+    }
+    let Some(pr) = eng.unconstrained_projection(&c.cf) else {
+        return Ok(());
+    };
+    let np_new = kinds_of(lib, c.cf.template)
+        .last()
+        .map(|k| k.model().n_params())
+        .unwrap_or(0);
+    let x_new = pr.x.rows(pr.x.len() - np_new, np_new).into_owned();
+    let keys = c.cf.keys.clone();
+    let Some(mut cf2) = transform(eng, base, tid, buf, samples, Some(&x_new))? else {
+        return Ok(());
+    };
+    cf2.keys = keys;
+    eng.relinearise(&mut cf2, &pr.x);
+    let mut c2 = Candidate {
+        transition: c.transition,
+        rank: c.rank,
+        cf: cf2,
+        stat: 0.0,
+        dof: 0,
+        infos: vec![],
+        counters: c.counters.clone(),
+        restart: c.restart,
+    };
+    run_window(&mut c2, buf, samples, eng.cfg.friction_lookahead);
+    if c2.stat.is_finite() {
+        *c = c2;
+    }
+    Ok(())
+}
+
+/// A gained contact must carry load: a new EC whose mean wrench coordinate over the
+/// window is below a tenth of the mean measured force `mean_f` is an artefact
+/// (friction, a rank-deficient fit), not a contact; and it must add a wrench
+/// direction the others do not span (a fourth point of a face on a face is the same
+/// CF, its load split arbitrary). Either failing makes the candidate inconsistent.
+fn refuse_unloaded_gain(
+    eng: &Engine,
+    c: &mut Candidate,
+    buf: &[usize],
+    samples: &[Sample],
+    mean_f: f64,
+) {
+    let Some(t) = c.transition else { return };
+    if eng.lib.transitions[t].transition.kind != TransitionKind::Gain || c.infos.is_empty() {
+        return;
+    }
+    let k = c.cf.nmskf.n_contacts();
+    let mean_new: f64 = c
+        .infos
+        .iter()
+        .map(|i| i.phi.get(k - 1).copied().unwrap_or(0.0))
+        .sum::<f64>()
+        / c.infos.len() as f64;
+    let pose = buf.last().map(|&ks| samples[ks].pose);
+    let novelty = pose.map_or(1.0, |p| {
+        new_wrench_direction(&c.cf.nmskf, &p, &eng.cfg.filter_noise())
+    });
+    if novelty < eng.cfg.min_gain_novelty
+        || mean_new < (0.1 * mean_f).max(eng.cfg.min_contact_force)
+    {
+        c.stat = f64::INFINITY;
+    }
+}
+
+/// A retraction refused: the CF without the gained contact (`loss`) does not explain
+/// the window, so the contact is there, and only its estimate is wrong (a face turned
+/// parallel to another face in contact, where a flat slide cannot tell them apart).
+/// The contact is started again as at a gain from the CF without it (a fresh fit over
+/// the window, on a known face where the fit allows), each gain back to the same
+/// formation run over the window with its second pass; the most consistent one that
+/// carries load, as the same CF marked [`Candidate::restart`].
+fn restart_gain(
+    eng: &mut Engine,
+    snap: &Cf,
+    loss: TransitionId,
+    buf: &[usize],
+    samples: &[Sample],
+    mean_f: f64,
+) -> Result<Option<Candidate>, EngineError> {
+    let lib = eng.lib;
+    let counters = eng.counters.clone();
+    let Some(lost) = transform(eng, snap, loss, buf, samples, None)? else {
+        return Ok(None);
+    };
+    let mut best: Option<Candidate> = None;
+    for tid in lib.transitions_from(lost.template) {
+        let tr = &lib.transitions[tid].transition;
+        if tr.kind != TransitionKind::Gain || tr.to != snap.template {
+            continue;
+        }
+        eng.counters = counters.clone();
+        let Some(cf) = transform(eng, &lost, tid, buf, samples, None)? else {
+            continue;
+        };
+        let mut c = Candidate {
+            transition: Some(tid),
+            rank: 0,
+            cf,
+            stat: 0.0,
+            dof: 0,
+            infos: vec![],
+            counters: eng.counters.clone(),
+            restart: true,
+        };
+        run_window(&mut c, buf, samples, eng.cfg.friction_lookahead);
+        second_pass(eng, &lost, &mut c, buf, samples)?;
+        refuse_unloaded_gain(eng, &mut c, buf, samples, mean_f);
+        if c.stat.is_finite() && best.as_ref().is_none_or(|b| c.excess() < b.excess()) {
+            best = Some(c);
+        }
+    }
+    eng.counters = counters;
+    Ok(best)
 }
 
 /// Apply a transition to the snapshot CF: remap roles and hypotheses, add or remove

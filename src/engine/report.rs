@@ -120,7 +120,8 @@ pub struct SegmentReport {
 pub struct DecisionReport {
     /// Sample at which it was taken.
     pub sample: usize,
-    /// `transition`, `false-alarm`, `primitive`, `reduction`, `switch`.
+    /// `transition`, `false-alarm`, `primitive`, `reduction`, `switch`, `restart` (a
+    /// gained contact started again, [`crate::engine::EngineConfig::restart_refused_retractions`]).
     pub what: String,
     /// Human-readable detail (`v-f → e-f (gain)`, `H1: v2 on e1`).
     pub detail: String,
