@@ -474,6 +474,28 @@ pub fn transitions_seen(model: &ModelReport, truth: &Truth, before: usize) -> Tr
     }
 }
 
+/// Per matched true feature ([`match_features`]), the [`mahalanobis2`] of its
+/// estimate's error under the reported covariance: a face's over `(a, b, c, d)`
+/// (χ²(3) with a right covariance, the unit normal removing one direction), a
+/// vertex's over its position (χ²(3)). Faces first, then vertices, each by true id.
+pub fn matched_mahalanobis2(model: &ModelReport, truth: &Truth) -> Vec<(String, f64)> {
+    let m = match_features(model, truth);
+    let faces = m.faces.iter().filter_map(|(tf, ef)| {
+        let t = truth.face(tf)?;
+        let f = model.environment_faces.iter().find(|f| &f.id == ef)?;
+        let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
+        e.push(f.offset - t.offset);
+        Some((tf.clone(), mahalanobis2(&e, &f.covariance)))
+    });
+    let vertices = m.vertices.iter().filter_map(|(tv, ev)| {
+        let t = truth.vertex(tv)?;
+        let v = model.object_vertices.iter().find(|v| &v.id == ev)?;
+        let e: Vec<f64> = (0..3).map(|i| v.position[i] - t.position[i]).collect();
+        Some((tv.clone(), mahalanobis2(&e, &v.covariance)))
+    });
+    faces.chain(vertices).collect()
+}
+
 /// `eᵀ C⁺ e`: the squared Mahalanobis length of an error `e` under a reported
 /// covariance `C` (row-major rows), with the pseudo-inverse over the eigenvalues
 /// above 1e-12 of the largest (a face's 4 × 4 covariance over `a, b, c, d` has rank 3:

@@ -319,7 +319,7 @@ fn a_gain_that_adds_no_wrench_direction_is_retracted() {
 /// matches lies inside the 95 % ellipsoid of its reported covariance.
 #[test]
 fn a_retraction_the_window_refutes_restarts_the_contact() {
-    use polyfeat::compare::{mahalanobis2, match_features};
+    use polyfeat::compare::{match_features, matched_mahalanobis2};
     let lib = shipped();
     let sc = scenario("prism_in_corner").unwrap();
     let mut checked = 0;
@@ -347,28 +347,15 @@ fn a_retraction_the_window_refutes_restarts_the_contact() {
             "seed {seed}: {seen:?}"
         );
         let found = match_features(&model, &sim.truth);
-        let mut outside = Vec::new();
-        for (t, e) in &found.vertices {
-            let v = model.object_vertices.iter().find(|v| &v.id == e).unwrap();
-            let tv = sim.truth.vertex(t).unwrap();
-            let err: Vec<f64> = (0..3).map(|i| v.position[i] - tv.position[i]).collect();
-            if mahalanobis2(&err, &v.covariance) > 7.81 {
-                outside.push(t.clone());
-            }
-        }
-        for (t, e) in &found.faces {
-            let f = model.environment_faces.iter().find(|f| &f.id == e).unwrap();
-            let tf = sim.truth.face(t).unwrap();
-            let mut err: Vec<f64> = (0..3).map(|i| f.normal[i] - tf.normal[i]).collect();
-            err.push(f.offset - tf.offset);
-            if mahalanobis2(&err, &f.covariance) > 7.81 {
-                outside.push(t.clone());
-            }
-        }
         assert!(
             found.vertices.len() >= 4 && found.faces.len() >= 2,
             "seed {seed}: matched {found:?}"
         );
+        let outside: Vec<String> = matched_mahalanobis2(&model, &sim.truth)
+            .into_iter()
+            .filter(|(_, m2)| *m2 > 7.81)
+            .map(|(id, _)| id)
+            .collect();
         assert!(
             outside.is_empty(),
             "seed {seed}: outside their 95 % ellipsoids: {outside:?}"

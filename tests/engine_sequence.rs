@@ -238,7 +238,6 @@ fn feature_ids_are_consecutive_across_false_alarms() {
 /// large, not the centimetre the measured poses' scatter lends the pose equations.
 #[test]
 fn reported_covariances_cover_the_truth() {
-    use polyfeat::compare::mahalanobis2 as m2;
     let lib = load_library(Path::new("library/polyhedral.ron"), &LoadOptions::default())
         .expect("shipped library loads");
     let cfg = EngineConfig::from_library(&lib);
@@ -246,23 +245,9 @@ fn reported_covariances_cover_the_truth() {
     for seed in 0..20u64 {
         let sim = simulate(&scenario("contact_loss").unwrap(), seed).unwrap();
         let out = run(&lib, &cfg, &sim.samples, &mut |_| {}).unwrap();
-        let m = polyfeat::compare::match_features(&out.model, &sim.truth);
-        for (tv, ev) in &m.vertices {
-            let t = sim.truth.vertex(tv).unwrap();
-            let v = out
-                .model
-                .object_vertices
-                .iter()
-                .find(|v| &v.id == ev)
-                .unwrap();
-            let e: Vec<f64> = (0..3).map(|i| v.position[i] - t.position[i]).collect();
-            let c = inside.entry(tv.clone()).or_default();
-            c.0 += usize::from(m2(&e, &v.covariance) <= 7.81);
-            c.1 += 1;
-        }
-        for (tf, ef) in &m.faces {
-            let c = inside.entry(tf.clone()).or_default();
-            c.0 += usize::from(face_mahalanobis2(&out.model, &sim.truth, tf, ef) <= 7.81);
+        for (id, m2) in polyfeat::compare::matched_mahalanobis2(&out.model, &sim.truth) {
+            let c = inside.entry(id).or_default();
+            c.0 += usize::from(m2 <= 7.81);
             c.1 += 1;
         }
     }
@@ -913,34 +898,17 @@ fn a_reduction_the_evidence_cannot_tell_is_not_taken_for_knowledge() {
         let sim = simulate(&scenario("tilted_box").unwrap(), seed).unwrap();
         for (k, cfg) in [&off, &on].into_iter().enumerate() {
             let out = run(&lib, cfg, &sim.samples, &mut |_| {}).unwrap();
-            let m = polyfeat::compare::match_features(&out.model, &sim.truth);
-            let Some(ef) = m.faces.get("f2") else {
+            let wall = polyfeat::compare::matched_mahalanobis2(&out.model, &sim.truth)
+                .into_iter()
+                .find(|(id, _)| id == "f2");
+            let Some((_, m2)) = wall else {
                 continue;
             };
-            covered[k] += usize::from(face_mahalanobis2(&out.model, &sim.truth, "f2", ef) <= 7.81);
+            covered[k] += usize::from(m2 <= 7.81);
         }
         checked += 1;
     }
     assert_eq!(checked, 10);
     assert!(covered[0] <= 3, "without: the wall covered on {covered:?}");
     assert!(covered[1] >= 8, "with: the wall covered on {covered:?}");
-}
-
-/// The Mahalanobis² of the estimated face `est`'s error against the true face
-/// `truth_id` under its reported 4 × 4 covariance (χ²(3) with a right covariance).
-fn face_mahalanobis2(
-    model: &polyfeat::engine::report::ModelReport,
-    truth: &polyfeat::sim::Truth,
-    truth_id: &str,
-    est: &str,
-) -> f64 {
-    let t = truth.face(truth_id).unwrap();
-    let f = model
-        .environment_faces
-        .iter()
-        .find(|f| f.id == est)
-        .unwrap();
-    let mut e: Vec<f64> = (0..3).map(|i| f.normal[i] - t.normal[i]).collect();
-    e.push(f.offset - t.offset);
-    polyfeat::compare::mahalanobis2(&e, &f.covariance)
 }
